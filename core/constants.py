@@ -61,6 +61,21 @@ RADIUS_EQ_KM = {
     "neptune": 24_764.0,
 }
 
+# Mean radius, km: IAU WGCCRE 2015; used for angular radii of discs (the encounter scenario quotes
+# Jupiter's 16.23 arcsec at 5.94 AU with the mean radius 69911 km).
+MEAN_RADIUS_KM = {
+    "sun": 695_700.0,
+    "mercury": 2_439.4,
+    "venus": 6_051.8,
+    "earth": 6_371.0,
+    "moon": 1_737.4,
+    "mars": 3_389.5,
+    "jupiter": 69_911.0,
+    "saturn": 58_232.0,
+    "uranus": 25_362.0,
+    "neptune": 24_622.0,
+}
+
 # Zonal harmonic J2 (dimensionless) and its reference radius, km: Jupiter Juno (Iess et al. 2018),
 # Saturn Cassini Grand Finale (Iess et al. 2019), Uranus and Neptune Jacobson (2014), as tabulated in
 # the JPL satellite-ephemeris gravity files.
@@ -85,7 +100,7 @@ LIMB_TABLE_GM_KM3_S2 = {
     "uranus": 5.794e6,
     "neptune": 6.835e6,
 }
-LIMB_TABLE_RADIUS_KM = {"sun": 695_700.0, "jupiter": 69_911.0, "saturn": 58_232.0, "uranus": 25_362.0, "neptune": 24_622.0}
+LIMB_TABLE_RADIUS_KM = {b: MEAN_RADIUS_KM[b] for b in LIMB_TABLE_GM_KM3_S2}
 
 # Mass of Jupiter (system) used for fictitious deflectors given in Jupiter masses.
 GM_PER_JUPITER_MASS_KM3_S2 = GM_JUPITER_KM3_S2

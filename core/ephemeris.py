@@ -14,6 +14,7 @@ import functools
 import os
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from jplephem.exceptions import OutOfRangeError
 from jplephem.spk import SPK
@@ -71,15 +72,27 @@ class _HermiteGrid:
         return self.first + len(self.coef_km)
 
     def evaluate(self, t_jd):
-        """Position (km) and velocity (km/day) at times inside the grid."""
-        u = (t_jd - self.origin_jd) / self.step_days - self.first
-        i = np.clip(u.astype(np.int64), 0, len(self.coef_km) - 1)
-        s = (u - i)[..., None]
-        c = self.coef_km[i]
-        c0, c1, c2, c3 = c[..., 0, :], c[..., 1, :], c[..., 2, :], c[..., 3, :]
-        pos = c0 + s * (c1 + s * (c2 + s * c3))
-        vel = (c1 + s * (2 * c2 + 3 * s * c3)) / self.step_days
-        return pos, vel
+        """Position (km) and velocity (km/day) at times inside the grid, arrays (..., 3)."""
+        t = np.ascontiguousarray(t_jd, dtype=float).reshape(-1)
+        pos, vel = _evaluate_hermite(self.coef_km, self.origin_jd + self.first * self.step_days, self.step_days, t)
+        return pos.reshape(np.shape(t_jd) + (3,)), vel.reshape(np.shape(t_jd) + (3,))
+
+
+@numba.njit(cache=True, nogil=True)
+def _evaluate_hermite(coef, t0_jd, step_days, t_jd):
+    n = t_jd.size
+    pos = np.empty((n, 3))
+    vel = np.empty((n, 3))
+    last = coef.shape[0] - 1
+    for j in range(n):
+        u = (t_jd[j] - t0_jd) / step_days
+        i = min(max(int(np.floor(u)), 0), last)
+        s = u - i
+        for a in range(3):
+            c0, c1, c2, c3 = coef[i, 0, a], coef[i, 1, a], coef[i, 2, a], coef[i, 3, a]
+            pos[j, a] = c0 + s * (c1 + s * (c2 + s * c3))
+            vel[j, a] = (c1 + s * (2.0 * c2 + 3.0 * s * c3)) / step_days
+    return pos, vel
 
 
 class Ephemeris:

@@ -1,0 +1,155 @@
+"""The `gaiarel` command line: limb, track, encounter (and the commands other modules register).
+
+Bad input exits 2 with one line naming the option; tables are printed for people, `--json` for scripts.
+"""
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from core import constants as const
+
+
+class UsageError(Exception):
+    """Bad command-line input; the message names the option."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(f"{self.prog}: error: {message}")
+
+
+def _jyear(text):
+    from core.time import parse_julian_epoch
+
+    try:
+        return parse_julian_epoch(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _body_list(text):
+    return tuple(b.strip().lower() for b in text.split(",") if b.strip())
+
+
+def _add_source_options(p, with_position):
+    if with_position:
+        p.add_argument("--ra", type=float, required=True, help="right ascension at the epoch, deg")
+        p.add_argument("--dec", type=float, required=True, help="declination at the epoch, deg")
+    p.add_argument("--parallax", type=float, required=True, help="parallax, mas")
+    p.add_argument("--pmra", type=float, required=True, help="proper motion mu_alpha* = mu_alpha cos delta, mas/yr")
+    p.add_argument("--pmdec", type=float, required=True, help="proper motion in declination, mas/yr")
+    p.add_argument("--epoch", type=_jyear, required=True, help="catalogue epoch, Julian year (e.g. 2014.0 or J2014.0)")
+    p.add_argument("--start", type=_jyear, required=True, help="start of the track, Julian year")
+    p.add_argument("--end", type=_jyear, required=True, help="end of the track, Julian year")
+    p.add_argument("--json", action="store_true", help="print the JSON document instead of a table")
+
+
+def _print_json(doc):
+    json.dump(doc, sys.stdout)
+    sys.stdout.write("\n")
+
+
+def _run_limb(args):
+    from core.encounter import limb_table
+
+    rows = limb_table()
+    if args.json:
+        return _print_json(rows)
+    print("Grazing-ray deflection 4 GM/(c^2 R) (study constants: planet GM, mean radius)")
+    print(f"{'body':<10}{'GM [km^3/s^2]':>18}{'R [km]':>12}{'deflection [mas]':>20}")
+    for r in rows:
+        print(f"{r['body']:<10}{r['gm_km3_s2']:>18.6e}{r['radius_km']:>12.0f}{r['limb_deflection_mas']:>20.3f}")
+
+
+def _print_track_table(doc, every):
+    t = np.asarray(doc["t_jd"])
+    print(f"{'t [JD TDB]':>14}{'k ra [deg]':>14}{'k dec [deg]':>13}{'n-k [mas]':>11}  closest body (psi deg)")
+    for i in range(0, len(t), every):
+        closest = min(doc["per_body"], key=lambda b: doc["per_body"][b]["psi_deg"][i])
+        print(f"{t[i]:>14.4f}{doc['k']['ra_deg'][i]:>14.8f}{doc['k']['dec_deg'][i]:>13.8f}"
+              f"{doc['deflection_mas'][i]:>11.4f}  {closest} ({doc['per_body'][closest]['psi_deg'][i]:.3f})")
+
+
+def _run_track(args):
+    from core.encounter import track
+
+    doc = track(args.ra, args.dec, args.parallax, args.pmra, args.pmdec, args.epoch, args.start, args.end,
+                step_days=args.step_days, bodies=args.bodies)
+    if args.json:
+        return _print_json(doc)
+    print(f"Track of the source at ra={args.ra} deg, dec={args.dec} deg with deflection by {', '.join(args.bodies)}")
+    _print_track_table(doc, max(1, len(doc["t_jd"]) // 40))
+    print(f"max deflection: {max(doc['deflection_mas']):.4f} mas")
+
+
+def _run_encounter(args):
+    from core.encounter import encounter
+
+    doc = encounter(args.body, args.tc, args.eps_ra, args.eps_dec, args.parallax, args.pmra, args.pmdec,
+                    args.epoch, args.start, args.end, step_days=args.step_days)
+    if args.json:
+        return _print_json(doc)
+    s = doc["source"]
+    print(f"Close encounter with {args.body} at J{args.tc}: source ra={s['ra_deg']:.8f} deg, dec={s['dec_deg']:.8f} deg")
+    print(f"  psi(t_c)               {doc['psi_tc_arcsec']:10.3f} arcsec")
+    print(f"  body radius at t_c     {doc['body_radius_tc_arcsec']:10.3f} arcsec")
+    print(f"  deflection at t_c      {doc['deflection_tc_mas']:10.3f} mas")
+    print(f"  peak deflection        {doc['peak_deflection_mas']:10.3f} mas")
+    print(f"  time above 1 mas       {doc['days_above_1mas']:10.3f} days")
+    print(f"  time above 0.1 mas     {doc['days_above_0p1mas']:10.3f} days")
+
+
+def build_parser():
+    """The argument parser with every command; returns (parser, subparsers) for extension."""
+    parser = _Parser(prog="gaiarel", description="Gaia relativity model and catalogue-error experiments")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("limb", help="limb-deflection table of the Sun and giant planets")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=_run_limb)
+
+    p = sub.add_parser("track", help="one source's path on the sky for k and n")
+    _add_source_options(p, with_position=True)
+    p.add_argument("--step-days", type=float, default=1.0, help="sampling step, days (default 1)")
+    p.add_argument("--bodies", type=_body_list, default=("sun",),
+                   help=f"comma-separated deflectors among {','.join(const.DEFAULT_BODIES)} (default sun)")
+    p.set_defaults(run=_run_track)
+
+    p = sub.add_parser("encounter", help="construct a close encounter with a body and track the source")
+    p.add_argument("--body", default="jupiter", type=str.lower, help="the deflecting body (default jupiter)")
+    p.add_argument("--tc", type=_jyear, required=True, help="encounter time, Julian year")
+    p.add_argument("--eps-ra", type=float, required=True, help="offset eps_alpha* at t_c, arcsec")
+    p.add_argument("--eps-dec", type=float, required=True, help="offset eps_delta at t_c, arcsec")
+    _add_source_options(p, with_position=False)
+    p.add_argument("--step-days", type=float, default=None, help="coarse sampling step, days (default 1)")
+    p.set_defaults(run=_run_encounter)
+    return parser, sub
+
+
+def main(argv=None, parser=None):
+    """Entry point of the console script; returns the exit status (0 ok, 2 bad input)."""
+    parser = parser or build_parser()[0]
+    try:
+        args = parser.parse_args(argv)
+        args.run(args)
+    except UsageError as exc:
+        print(str(exc).replace("\n", " "), file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"gaiarel: error: {exc}".replace("\n", " "), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+def console():
+    """Console-script wrapper: exit with main()'s status."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    console()

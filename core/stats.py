@@ -1,0 +1,149 @@
+"""Catalogue-error statistics: E%(kappa), per-parameter summaries, histograms and the parallax zero-point.
+
+Errors are `fitted - true` per source, an array (n, 5) in the order of `PARAMETERS`: positions and parallax
+in uas, proper motions in uas/yr (physics.md section 7). Every function returns plain Python floats and
+lists so that the results go straight into stats.json.
+"""
+
+import numpy as np
+
+PARAMETERS = ("ra_cosdec_uas", "dec_uas", "parallax_uas", "pmra_uas_yr", "pmdec_uas_yr")
+PARALLAX_COLUMN = PARAMETERS.index("parallax_uas")
+
+# Thresholds of E%(kappa): uas for positions and parallax, uas/yr for proper motions.
+KAPPA = (0.1, 1.0, 3.0, 10.0, 25.0, 50.0)
+
+# Histogram grid: bins of equal width in log10 |error| (HISTOGRAM_BINS_PER_DECADE per decade) above
+# HISTOGRAM_FLOOR (uas or uas/yr), mirrored to negative errors, with one linear bin [-floor, floor] at zero.
+HISTOGRAM_BINS_PER_DECADE = 5
+HISTOGRAM_FLOOR = 1e-3
+
+# Tukey biweight tuning constant in units of the raw median absolute deviation (Beers et al. 1990, AJ 100, 32:
+# c = 6 MAD ~ 4 sigma for Gaussian errors).
+BIWEIGHT_C_MAD = 6.0
+
+
+def as_error_array(errors):
+    """Return `errors` as a float64 array (n, 5), n > 0, all finite; raise ValueError otherwise."""
+    errors = np.asarray(errors, dtype=np.float64)
+    if errors.ndim != 2 or errors.shape[1] != len(PARAMETERS):
+        raise ValueError(f"errors must have shape (n, {len(PARAMETERS)}), got {errors.shape}")
+    if errors.shape[0] == 0:
+        raise ValueError("errors must hold at least one source (n = 0)")
+    if not np.all(np.isfinite(errors)):
+        raise ValueError("errors must be finite (found NaN or infinity)")
+    return errors
+
+
+def _as_values(values):
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 1 or values.size == 0:
+        raise ValueError(f"values must be a non-empty 1-d array, got shape {values.shape}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError("values must be finite (found NaN or infinity)")
+    return values
+
+
+def e_percent(errors, kappa=KAPPA):
+    """E%(kappa) = 100 n_kappa / n, n_kappa = sources with |error| >= kappa in at least one parameter.
+
+    `errors` (n, 5) in uas and uas/yr; `kappa` a sequence of thresholds (uas or uas/yr). Returns (len(kappa),).
+    """
+    errors = as_error_array(errors)
+    worst = np.sort(np.max(np.abs(errors), axis=1))
+    n_below = np.searchsorted(worst, np.asarray(kappa, dtype=np.float64), side="left")
+    return 100.0 * (worst.size - n_below) / worst.size
+
+
+def parameter_summary(values):
+    """Median, standard deviation (ddof=0), max |.|, quartiles q1 and q3 (linear interpolation), min and max."""
+    values = _as_values(values)
+    q1, median, q3 = np.percentile(values, [25.0, 50.0, 75.0])
+    return {
+        "median": float(median),
+        "std": float(np.std(values)),
+        "max_abs": float(np.max(np.abs(values))),
+        "q1": float(q1),
+        "q3": float(q3),
+        "min": float(np.min(values)),
+        "max": float(np.max(values)),
+    }
+
+
+def symmetric_log_edges(max_abs, floor=HISTOGRAM_FLOOR, bins_per_decade=HISTOGRAM_BINS_PER_DECADE):
+    """Histogram edges -e_k ... -floor, floor ... e_k with e_j = floor 10^(j / bins_per_decade), e_k >= max_abs.
+
+    The grid is fixed (only its extent follows the data), so histograms of different runs share their bins.
+    """
+    k_top = 1
+    if max_abs > floor:
+        k_top = max(1, int(np.ceil(bins_per_decade * np.log10(max_abs / floor) - 1e-9)))
+        if floor * 10.0 ** (k_top / bins_per_decade) < max_abs:
+            k_top += 1
+    positive = floor * 10.0 ** (np.arange(k_top + 1) / bins_per_decade)
+    return np.concatenate([-positive[::-1], positive])
+
+
+def histograms(errors, floor=HISTOGRAM_FLOOR, bins_per_decade=HISTOGRAM_BINS_PER_DECADE):
+    """Per parameter {"edges": [...], "counts": [...]} on the `symmetric_log_edges` grid; counts sum to n.
+
+    Errors span from numerical noise (~1e-4 uas) to mas, so the bins are logarithmic in |error|; plot them
+    against a symmetric-log axis. Edges in uas (positions, parallax) or uas/yr (proper motions).
+    """
+    errors = as_error_array(errors)
+    result = {}
+    for name, column in zip(PARAMETERS, errors.T):
+        edges = symmetric_log_edges(np.max(np.abs(column)), floor, bins_per_decade)
+        counts, _ = np.histogram(column, bins=edges)
+        result[name] = {"edges": edges.tolist(), "counts": counts.tolist()}
+    return result
+
+
+def parallax_zero_point_uas(parallax_errors):
+    """Global parallax offset (uas): Tukey biweight location of the parallax errors, iterated from the median.
+
+    Scale: the raw median absolute deviation (MAD), fixed; weights (1 - u^2)^2 with u = (x - mu) / (6 MAD),
+    zero beyond. Sources far from the bulk (e.g. close to a planet) get zero weight, so a Sun-fixed
+    deflection pattern's global offset is recovered unbiased by them. If MAD = 0 (over half of the
+    values equal) the median is returned.
+    """
+    x = _as_values(parallax_errors)
+    mu = np.median(x)
+    mad = np.median(np.abs(x - mu))
+    if mad == 0.0:
+        return float(mu)
+    scale = BIWEIGHT_C_MAD * mad
+    for _ in range(100):
+        u2 = ((x - mu) / scale) ** 2
+        w = np.where(u2 < 1.0, (1.0 - u2) ** 2, 0.0)
+        mu_next = np.sum(w * x) / np.sum(w)
+        converged = abs(mu_next - mu) <= 1e-12 * scale
+        mu = mu_next
+        if converged:
+            break
+    return float(mu)
+
+
+def error_statistics(errors, *, remove_parallax_zero_point=True, kappa=KAPPA):
+    """The statistics block of stats.json for `errors` (n, 5) in uas and uas/yr.
+
+    `parallax_zero_point_uas` is always estimated from the raw parallax errors. "E_percent",
+    "max_abs_error", "parameters" and "histograms" use the errors with that zero-point subtracted from the
+    parallax column when `remove_parallax_zero_point` is true (else the raw errors); "E_percent_raw" and
+    "max_abs_error_raw" always use the raw errors. "max_abs_error" is over all parameters and sources.
+    """
+    raw = as_error_array(errors)
+    zero_point = parallax_zero_point_uas(raw[:, PARALLAX_COLUMN])
+    corrected = raw.copy()
+    if remove_parallax_zero_point:
+        corrected[:, PARALLAX_COLUMN] -= zero_point
+    return {
+        "kappa": [float(k) for k in kappa],
+        "E_percent": e_percent(corrected, kappa).tolist(),
+        "max_abs_error": float(np.max(np.abs(corrected))),
+        "E_percent_raw": e_percent(raw, kappa).tolist(),
+        "max_abs_error_raw": float(np.max(np.abs(raw))),
+        "parallax_zero_point_uas": zero_point,
+        "parameters": {name: parameter_summary(column) for name, column in zip(PARAMETERS, corrected.T)},
+        "histograms": histograms(corrected),
+    }
