@@ -74,7 +74,7 @@ _HIP2_LINE_BYTES = 277
 _HIP2_COLUMNS = {"hip": (1, 6), "ra_rad": (16, 28), "dec_rad": (30, 42), "parallax_mas": (44, 50),
                  "pmra_mas_yr": (52, 59), "pmdec_mas_yr": (61, 68), "hpmag": (130, 136)}
 
-# Accepted column names of user files (lower case, in order of preference) and the unit each is read in.
+# Accepted column names of user files (lower case, in order of preference), and the units values are read in.
 COLUMN_NAMES = {
     "ra": ("ra", "ra_icrs", "raj2000", "_raj2000", "ra_deg", "radeg"),
     "dec": ("dec", "de", "dec_icrs", "de_icrs", "dej2000", "_dej2000", "decj2000", "dec_deg", "dedeg"),
@@ -119,7 +119,7 @@ class Catalog:
         return self.source_id.size
 
     def _read_only(self):
-        """This catalogue with its arrays made read-only (for the shared, cached full catalogues)."""
+        """This catalogue with its arrays made read-only (for the shared, cached default catalogue)."""
         for a in self._arrays():
             a.flags.writeable = False
         return self
@@ -144,7 +144,7 @@ def radec_to_unit(ra_rad, dec_rad):
 def propagate_unit_vectors(ra_rad, dec_rad, pmra_mas_yr, pmdec_mas_yr, dt_yr):
     """Unit vectors (..., 3) moved by the proper motions (mas/yr) over dt_yr, linearly on the tangent plane."""
     e_alpha, e_delta, l = normal_triad(ra_rad, dec_rad)
-    mu_rad_yr = (np.asarray(pmra_mas_yr)[..., None] * e_alpha + np.asarray(pmdec_mas_yr)[..., None] * e_delta) * MAS
+    mu_rad_yr = MAS * (np.asarray(pmra_mas_yr)[..., None] * e_alpha + np.asarray(pmdec_mas_yr)[..., None] * e_delta)
     return unit(l + dt_yr * mu_rad_yr)
 
 
@@ -269,7 +269,8 @@ def _column_values(table, name, unit, path):
         factor = 1.0 if column.unit is None or unit is None else column.unit.to(unit)
         return np.ma.filled(np.ma.asarray(column, dtype=np.float64), np.nan) * factor
     except (TypeError, ValueError, u.UnitsError) as exc:
-        raise ValueError(f"{path}: column {name!r} is not a number in {unit or 'plain numbers'}: {exc}") from exc
+        expected = "" if unit is None else f" in {unit}"
+        raise ValueError(f"{path}: column {name!r} cannot be read as numbers{expected}: {exc}") from exc
 
 
 def _source_ids(table, path):

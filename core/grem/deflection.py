@@ -19,7 +19,8 @@ def monopole_deflection(k, x_ob_km, gm_km3_s2):
     d = np.linalg.norm(x_ob_km, axis=-1, keepdims=True)
     e = -x_ob_km / d
     ke = np.sum(k * e, axis=-1, keepdims=True)
-    one_plus_ke = 1.0 + ke
+    k_plus_e = k + e
+    one_plus_ke = 0.5 * np.sum(k_plus_e * k_plus_e, axis=-1, keepdims=True)  # = 1 + k.e without cancellation
     safe = one_plus_ke > 0.0
     coeff = np.where(safe, 2.0 * gm_km3_s2 / C_KMS**2 / d / np.where(safe, one_plus_ke, 1.0), 0.0)
     return coeff * (e - ke * k)

@@ -54,20 +54,24 @@ def solar_system_deflector(eph, body):
     )
 
 
-def retarded_position(deflector, t_jd, x_obs_km, iterations=2):
+def retarded_position(deflector, t_jd, x_obs_km, iterations=2, linear_steps=3):
     """Body position (km, (..., 3)) at the retarded time t_r = t - |x_o(t) - x_B(t_r)|/c.
 
-    `iterations` full ephemeris evaluations (the first at t), then one linear step with the body's velocity;
-    with the default 2 the remaining error in t_r is < 1e-9 s for every Solar-System body.
+    `iterations` ephemeris evaluations (the first at t, giving the light time to start from), then
+    `linear_steps` fixed-point steps on x_B(t_r0) + v_B(t_r0) (t_r - t_r0), each cheap and each shrinking the
+    error of t_r by ~v/c; with the defaults the error in t_r is < 1e-9 s for every Solar-System body.
     """
     t = np.asarray(t_jd, dtype=float)
     x_b, v_b = deflector.state(t)
-    t_r = t
+    t_eval = t
     for _ in range(iterations - 1):
-        t_r = t - np.linalg.norm(x_b - x_obs_km, axis=-1) / const.C_KMS / const.SECONDS_PER_DAY
-        x_b, v_b = deflector.state(t_r)
-    t_next = t - np.linalg.norm(x_b - x_obs_km, axis=-1) / const.C_KMS / const.SECONDS_PER_DAY
-    return x_b + v_b * ((t_next - t_r) * const.SECONDS_PER_DAY)[..., None]
+        t_eval = t - np.linalg.norm(x_b - x_obs_km, axis=-1) / const.C_KMS / const.SECONDS_PER_DAY
+        x_b, v_b = deflector.state(t_eval)
+    x_r = x_b
+    for _ in range(linear_steps):
+        t_r = t - np.linalg.norm(x_r - x_obs_km, axis=-1) / const.C_KMS / const.SECONDS_PER_DAY
+        x_r = x_b + v_b * ((t_r - t_eval) * const.SECONDS_PER_DAY)[..., None]
+    return x_r
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,7 @@ def direction_partials(k, ra_rad, dec_rad, tau_yr, x_obs_km):
     first order used by AGIS); the non-linear prediction is always computed exactly.
     """
     e_alpha, e_delta, _ = normal_triad(ra_rad, dec_rad)
+    e_alpha, e_delta, x_obs_km = np.broadcast_arrays(e_alpha, e_delta, x_obs_km)
     dm = np.stack([
         e_alpha,
         e_delta,

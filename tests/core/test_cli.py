@@ -1,0 +1,69 @@
+"""The command line through a real subprocess, as scripts use it."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+GAIAREL = [sys.executable, "-m", "core.cli"]
+
+
+def run(*args):
+    return subprocess.run(GAIAREL + list(args), capture_output=True, text=True, timeout=120)
+
+
+def test_limb_json():
+    result = run("limb", "--json")
+    assert result.returncode == 0
+    rows = json.loads(result.stdout)
+    assert {r["body"] for r in rows} == {"sun", "jupiter", "saturn", "uranus", "neptune"}
+    assert set(rows[0]) == {"body", "gm_km3_s2", "radius_km", "limb_deflection_mas"}
+
+
+def test_limb_table_is_readable():
+    result = run("limb")
+    assert result.returncode == 0 and "1751.190" in result.stdout and "mas" in result.stdout
+
+
+def test_track_json_has_the_documented_keys():
+    result = run("track", "--ra", "19.834", "--dec", "34.678", "--parallax", "100", "--pmra", "68", "--pmdec", "-57",
+                 "--epoch", "J2018.0", "--start", "2018.0", "--end", "2018.5", "--step-days", "5",
+                 "--bodies", "sun,jupiter", "--json")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert set(doc) >= {"t_jd", "observer_km", "observer_kms", "k", "n", "deflection_mas", "per_body", "gm_km3_s2"}
+    assert set(doc["per_body"]) == {"sun", "jupiter"}
+    assert set(doc["per_body"]["jupiter"]) == {"psi_deg", "deflection_mas"}
+
+
+def test_encounter_json():
+    result = run("encounter", "--body", "jupiter", "--tc", "2014.4", "--eps-ra", "18", "--eps-dec", "18",
+                 "--parallax", "92.3", "--pmra", "34", "--pmdec", "-21", "--epoch", "2014.0", "--start", "2014.0",
+                 "--end", "2014.6", "--json")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    for key in ("source", "psi_tc_arcsec", "body_radius_tc_arcsec", "peak_deflection_mas", "days_above_1mas"):
+        assert key in doc
+    assert abs(doc["psi_tc_arcsec"] - 25.456) < 1e-3
+
+
+BASE = ["--parallax", "1", "--pmra", "0", "--pmdec", "0", "--epoch", "2015", "--start", "2015", "--end", "2016"]
+
+
+@pytest.mark.parametrize("args, option", [
+    (["track", "--ra", "0", "--dec", "95"] + BASE, "--dec"),
+    (["track", "--ra", "0", "--dec", "0", "--bodies", "pluto"] + BASE, "--bodies"),
+    (["track", "--ra", "0", "--dec", "0", "--parallax", "1", "--pmra", "0", "--pmdec", "0", "--epoch", "2015",
+      "--start", "2016", "--end", "2015"], "--end"),
+    (["track", "--ra", "0", "--dec", "0", "--parallax", "1", "--pmra", "0", "--pmdec", "0", "--epoch", "2015",
+      "--start", "2015", "--end", "2070"], "--end"),
+    (["track", "--ra", "zero", "--dec", "0"] + BASE, "--ra"),
+    (["encounter", "--body", "pluto", "--tc", "2015.5", "--eps-ra", "1", "--eps-dec", "1"] + BASE, "--body"),
+])
+def test_bad_input_exits_2_with_one_line(args, option):
+    result = run(*args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0]
+    assert "Traceback" not in result.stderr
