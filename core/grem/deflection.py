@@ -8,6 +8,7 @@ added to k; physics.md section 3.
 import numpy as np
 
 from core.constants import C_KMS
+from core.vectors import dot, norm
 
 
 def monopole_deflection(k, x_ob_km, gm_km3_s2):
@@ -16,11 +17,11 @@ def monopole_deflection(k, x_ob_km, gm_km3_s2):
     Magnitude (2m/d) cot(psi/2) with cos psi = k.x_ob/d, pointing away from the body. Rays with psi = 0
     exactly (1 + k.e = 0) get a zero deflection; callers flag rays inside a body with `occulted`.
     """
-    d = np.linalg.norm(x_ob_km, axis=-1, keepdims=True)
+    d = norm(x_ob_km)[..., None]
     e = -x_ob_km / d
-    ke = np.sum(k * e, axis=-1, keepdims=True)
+    ke = dot(k, e)[..., None]
     k_plus_e = k + e
-    one_plus_ke = 0.5 * np.sum(k_plus_e * k_plus_e, axis=-1, keepdims=True)  # = 1 + k.e without cancellation
+    one_plus_ke = 0.5 * dot(k_plus_e, k_plus_e)[..., None]  # = 1 + k.e without cancellation
     safe = one_plus_ke > 0.0
     coeff = np.where(safe, 2.0 * gm_km3_s2 / C_KMS**2 / d / np.where(safe, one_plus_ke, 1.0), 0.0)
     return coeff * (e - ke * k)

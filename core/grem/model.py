@@ -16,6 +16,7 @@ from core.ephemeris import FictitiousBody, default_ephemeris
 from core.grem.aberration import classical_aberration, relativistic_aberration
 from core.grem.deflection import monopole_deflection, occulted, quadrupole_deflection
 from core.grem.source import normal_triad
+from core.vectors import norm
 
 EFFECTS = const.DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
 
@@ -65,11 +66,11 @@ def retarded_position(deflector, t_jd, x_obs_km, iterations=2, linear_steps=3):
     x_b, v_b = deflector.state(t)
     t_eval = t
     for _ in range(iterations - 1):
-        t_eval = t - np.linalg.norm(x_b - x_obs_km, axis=-1) / const.C_KMS / const.SECONDS_PER_DAY
+        t_eval = t - norm(x_b - x_obs_km) / const.C_KMS / const.SECONDS_PER_DAY
         x_b, v_b = deflector.state(t_eval)
     x_r = x_b
     for _ in range(linear_steps):
-        t_r = t - np.linalg.norm(x_r - x_obs_km, axis=-1) / const.C_KMS / const.SECONDS_PER_DAY
+        t_r = t - norm(x_r - x_obs_km) / const.C_KMS / const.SECONDS_PER_DAY
         x_r = x_b + v_b * ((t_r - t_eval) * const.SECONDS_PER_DAY)[..., None]
     return x_r
 
@@ -150,7 +151,7 @@ class RelativityModel:
         n = k.copy()
         for dn in self.deflection_terms(k, t_jd, x_obs_km).values():
             n += dn
-        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return n / norm(n)[..., None]
 
     def _observed_direction_block(self, k, t_jd, x_obs_km, v_obs_kms):
         n = self._light_direction_block(k, t_jd, x_obs_km)

@@ -9,13 +9,9 @@ Julian dates; the Roemer delay l.x_o/c is switchable (default on) and must be th
 import numpy as np
 
 from core.constants import AU_KM, C_KMS, DAYS_PER_JULIAN_YEAR, MAS, SECONDS_PER_DAY
+from core.vectors import unit
 
 _SECONDS_PER_JULIAN_YEAR = DAYS_PER_JULIAN_YEAR * SECONDS_PER_DAY
-
-
-def unit(v):
-    """v / |v| along the last axis."""
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def normal_triad(ra_rad, dec_rad):
