@@ -95,8 +95,8 @@ class RunConfig(BaseModel):
         description="effects left out of the fitting model; [] (or 'none') means identical models",
     )
     extra_deflectors: list[ExtraDeflector] = Field(default_factory=list)
-    start: str = Field("2014-01-01T00:00", validate_default=True, description="start of the observations, ISO (TDB)")
-    end: str = Field("2019-01-01T00:00", validate_default=True, description="end of the observations, ISO (TDB), after start")
+    start: str = Field("2014-01-01T00:00", validate_default=True, description="start of observations, ISO (TDB)")
+    end: str = Field("2019-01-01T00:00", validate_default=True, description="end of observations, ISO, after start")
     mode: Literal["linear", "iterative"] = "linear"
     solver: Literal["pcg", "si"] = "pcg"
     fix_attitude: bool = False

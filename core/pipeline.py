@@ -1,0 +1,246 @@
+"""The catalogue-error experiment end to end: config -> catalogue -> transits -> observations (generating
+model) -> AGIS-lite solve (fitting model) -> errors -> statistics and HEALPix maps -> run folder.
+
+Run folder: stats.json (architecture.md), errors.fits (one row per source), maps/<parameter>.fits.
+"""
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from astropy.table import Table
+
+from core import constants as const
+from core.catalog import load_catalog
+from core.config import RunConfig
+from core.ephemeris import default_ephemeris
+from core.grem import RelativityModel
+from core.observations import SourceParameters, design_partials, field_angles_of, occulted_transits, wrap_difference
+from core.observer import GaiaLikeObserver
+from core.scanning import ScanningLaw
+from core.skymap import median_maps, write_maps
+from core.solver import AttitudeSplines, LinearSystem, fit_frame, solve_pcg, solve_simple_iteration
+from core.stats import PARAMETERS, error_statistics
+from core.time import iso_to_jd
+from core.transits import find_transits
+
+# Target number of AL observations per attitude knot interval (agis.md: 50-150), and the allowed knot range.
+OBSERVATIONS_PER_KNOT = 100
+KNOT_SECONDS_RANGE = (10.0, 86_400.0)
+# Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
+ITERATIVE_START_SIGMA_UAS = 1000.0
+ITERATIVE_MAX_OUTER = 10
+
+
+def _noop(stage, fraction):
+    return None
+
+
+def generating_model(config, eph):
+    """The FULL model plus the configured extra deflectors (present in the generating model only)."""
+    model = RelativityModel.full(eph)
+    for i, extra in enumerate(config.extra_deflectors):
+        model = model.with_deflector(
+            f"extra-{i + 1}", extra.mass_mjup * const.GM_PER_JUPITER_MASS_KM3_S2,
+            tuple(np.array([extra.x_au, extra.y_au, extra.z_au]) * const.AU_KM),
+            (extra.vx_kms, extra.vy_kms, extra.vz_kms))
+    return model
+
+
+def fitting_model(config, eph):
+    """The FULL model less the configured missing effects."""
+    return RelativityModel.full(eph).without(*config.missing)
+
+
+def automatic_knot_seconds(n_transits, duration_s):
+    """Knot interval giving ~OBSERVATIONS_PER_KNOT AL observations per interval, clipped to KNOT_SECONDS_RANGE."""
+    rate = n_transits / duration_s
+    return float(np.clip(OBSERVATIONS_PER_KNOT / max(rate, 1e-12), *KNOT_SECONDS_RANGE))
+
+
+def _residual_uas(angles_a, angles_b):
+    (eta_a, zeta_a), (eta_b, zeta_b) = angles_a, angles_b
+    return np.stack([wrap_difference(eta_a, eta_b), zeta_a - zeta_b], axis=-1) / const.UAS
+
+
+def parameter_errors_uas(fitted, truth):
+    """fitted - truth (N, 5) in uas and uas/yr, with d alpha* = d alpha cos delta."""
+    d_ra = np.remainder(fitted.ra_rad - truth.ra_rad + np.pi, 2 * np.pi) - np.pi
+    return np.stack([
+        d_ra * np.cos(truth.dec_rad) / const.UAS, (fitted.dec_rad - truth.dec_rad) / const.UAS,
+        (fitted.parallax_mas - truth.parallax_mas) * 1e3, (fitted.pmra_mas_yr - truth.pmra_mas_yr) * 1e3,
+        (fitted.pmdec_mas_yr - truth.pmdec_mas_yr) * 1e3], axis=-1)
+
+
+class Experiment:
+    """The prepared pieces of one run (catalogue, law, transits, models, linear system)."""
+
+    def __init__(self, config, progress=_noop):
+        self.config = config
+        self.timings = {}
+        tick = time.perf_counter()
+        self.eph = default_ephemeris()
+        self.start_jd, self.end_jd = float(iso_to_jd(config.start)), float(iso_to_jd(config.end))
+        self.eph.check_span([self.start_jd, self.end_jd])
+        progress("catalogue", 0.0)
+        self.catalog = load_catalog(config.catalog, n=config.sources, seed=config.seed)
+        self.truth = SourceParameters(self.catalog.ra_rad, self.catalog.dec_rad, self.catalog.parallax_mas,
+                                      self.catalog.pmra_mas_yr, self.catalog.pmdec_mas_yr,
+                                      0.5 * (self.start_jd + self.end_jd))
+        self.timings["catalogue"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        progress("transits", 0.0)
+        self.law = ScanningLaw(self.start_jd, self.end_jd)
+        self.observer = GaiaLikeObserver(self.eph)
+        transits = find_transits(self.law, self.catalog.unit_vectors(), self.start_jd, self.end_jd,
+                                 progress=lambda f: progress("transits", f))
+        self.generating = generating_model(config, self.eph)
+        self.fitting = fitting_model(config, self.eph)
+        hidden = occulted_transits(self.truth, transits, self.generating, self.observer)
+        self.transits = _subset(transits, ~hidden) if hidden.any() else transits
+        self.n_occulted = int(hidden.sum())
+        self.timings["transits"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        progress("partials", 0.0)
+        partials = design_partials(self.truth, self.transits, self.law, self.observer)
+        duration_s = (self.end_jd - self.start_jd) * const.SECONDS_PER_DAY
+        self.knot_seconds = config.knot_seconds or automatic_knot_seconds(len(self.transits), duration_s)
+        self.splines = AttitudeSplines(self.start_jd, self.end_jd, self.knot_seconds)
+        first, weights = self.splines.basis(self.transits.t_jd)
+        self.system = LinearSystem(
+            self.transits.source_index, partials.source, first, weights, partials.attitude_axes,
+            np.array([1.0, 1.0 / config.sigma_ac_over_al**2]), len(self.catalog), self.splines.n_coefficients,
+            fit_attitude=not config.fix_attitude)
+        self.timings["partials"] = time.perf_counter() - tick
+
+    def observe(self, progress=_noop):
+        """Field angles of every transit with the generating model at the true parameters."""
+        return field_angles_of(self.truth, self.transits, [self.generating], self.law, self.observer,
+                               progress=lambda f: progress("observations", f))[0]
+
+    def solve_linear(self, residual_uas, progress=_noop):
+        solve = solve_pcg if self.config.solver == "pcg" else solve_simple_iteration
+        return solve(self.system, residual_uas, self.config.max_iterations, self.config.tolerance_uas,
+                     progress=lambda f: progress("solve", f))
+
+    def run_linear(self, progress=_noop):
+        """Errors (N, 5) of the linear-mismatch mode: solve J x = (full - truncated prediction at truth)."""
+        tick = time.perf_counter()
+        generated, fitted = field_angles_of(self.truth, self.transits, [self.generating, self.fitting], self.law,
+                                            self.observer, progress=lambda f: progress("observations", f))
+        self.timings["observations"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        solution = self.solve_linear(_residual_uas(generated, fitted), progress)
+        self.timings["solve"] = time.perf_counter() - tick
+        return solution.source_uas, solution
+
+    def run_iterative(self, progress=_noop):
+        """Errors (N, 5) from perturbed start values, iterating the non-linear fitting model to convergence."""
+        tick = time.perf_counter()
+        observed = self.observe(progress)
+        self.timings["observations"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        rng = np.random.default_rng(self.config.seed + 1)
+        current = self.truth.corrected(rng.normal(0.0, ITERATIVE_START_SIGMA_UAS, (len(self.catalog), 5)))
+        attitude_uas = np.zeros((self.splines.n_coefficients, 3))
+        history = []
+        for outer in range(1, ITERATIVE_MAX_OUTER + 1):
+            correction = lambda t, c=attitude_uas * const.UAS: self.splines.evaluate(c, t)  # noqa: E731
+            computed = field_angles_of(current, self.transits, [self.fitting], self.law, self.observer,
+                                       attitude_correction=correction)[0]
+            solution = self.solve_linear(_residual_uas(observed, computed))
+            current = current.corrected(solution.source_uas)
+            attitude_uas = attitude_uas + solution.attitude_uas
+            update = float(max(np.abs(solution.source_uas).max(), np.abs(solution.attitude_uas).max(initial=0.0)))
+            history.append({"iteration": outer, "max_update_uas": update,
+                            "rms_residual_uas": solution.convergence[-1]["rms_residual_uas"]})
+            progress("solve", outer / ITERATIVE_MAX_OUTER)
+            if update < self.config.tolerance_uas:
+                break
+        self.timings["solve"] = time.perf_counter() - tick
+        solution.convergence = history
+        return parameter_errors_uas(current, self.truth), solution
+
+
+def _subset(transits, mask):
+    from dataclasses import fields, replace
+
+    return replace(transits, **{f.name: getattr(transits, f.name)[mask] for f in fields(transits)})
+
+
+def _versions():
+    import healpy
+    import jplephem
+    import scipy
+
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        gaiarel = version("gaiarel")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        gaiarel = "source"
+    return {"gaiarel": gaiarel, "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "healpy": healpy.__version__, "jplephem": jplephem.__version__,
+            "ephemeris": default_ephemeris().name}
+
+
+def write_errors_table(path, experiment, errors_uas, n_obs):
+    cat = experiment.catalog
+    table = Table({
+        "source_id": cat.source_id, "ra_deg": np.degrees(cat.ra_rad), "dec_deg": np.degrees(cat.dec_rad),
+        "parallax_mas": cat.parallax_mas, "n_obs": n_obs.astype(np.int32),
+        **{f"d_{name}": errors_uas[:, i] for i, name in enumerate(PARAMETERS)},
+    })
+    table.write(path, format="fits", overwrite=True)
+
+
+def run_pipeline(config: RunConfig, run_dir, progress=None):
+    """Run one experiment and write its folder; returns the stats.json document.
+
+    `progress(stage, fraction)` is called as the stages advance (catalogue, transits, partials, observations,
+    solve, statistics, write).
+    """
+    progress = progress or _noop
+    run_dir = Path(run_dir)
+    start = time.perf_counter()
+    experiment = Experiment(config, progress)
+    if config.mode == "linear":
+        errors, solution = experiment.run_linear(progress)
+    else:
+        errors, solution = experiment.run_iterative(progress)
+    progress("statistics", 0.0)
+    tick = time.perf_counter()
+    solved = solution.solvable
+    eps, omega, errors_frame_free = fit_frame(experiment.catalog.ra_rad[solved], experiment.catalog.dec_rad[solved],
+                                              errors[solved])
+    stats = error_statistics(errors_frame_free, remove_parallax_zero_point=not config.keep_parallax_zero_point)
+    map_errors = errors_frame_free.copy()
+    if not config.keep_parallax_zero_point:
+        map_errors[:, 2] -= stats["parallax_zero_point_uas"]
+    maps = median_maps(experiment.catalog.ra_rad[solved], experiment.catalog.dec_rad[solved], map_errors)
+    experiment.timings["statistics"] = time.perf_counter() - tick
+    progress("write", 0.0)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_maps(run_dir / "maps", maps)
+    per_source = np.full_like(errors, np.nan)
+    per_source[solved] = map_errors
+    n_obs = np.bincount(experiment.transits.source_index, minlength=len(experiment.catalog))
+    write_errors_table(run_dir / "errors.fits", experiment, per_source, n_obs)
+    experiment.timings["total"] = time.perf_counter() - start
+    document = {
+        "config": config.model_dump(mode="json"),
+        "n_sources": int(solved.sum()),
+        "n_observations": int(len(experiment.transits)),
+        **stats,
+        "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
+        "convergence": solution.convergence,
+        "knot_seconds": experiment.knot_seconds,
+        "n_occulted_transits": experiment.n_occulted,
+        "timings_s": {k: round(v, 3) for k, v in experiment.timings.items()},
+        "versions": _versions(),
+    }
+    (run_dir / "stats.json").write_text(json.dumps(document, indent=1))
+    progress("done", 1.0)
+    return document
