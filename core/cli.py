@@ -102,6 +102,59 @@ def _run_encounter(args):
     print(f"  time above 0.1 mas     {doc['days_above_0p1mas']:10.3f} days")
 
 
+def _progress_bar():
+    """A one-line progress display on a terminal (stderr), silent otherwise."""
+    if not sys.stderr.isatty():
+        return None
+    state = {"stage": None}
+
+    def show(stage, fraction):
+        width = 30
+        filled = int(round(width * min(max(fraction, 0.0), 1.0)))
+        sys.stderr.write(f"\r{stage:<13}[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
+        if stage != state["stage"] and state["stage"] is not None or stage == "done":
+            sys.stderr.write("\n" if stage == "done" else "")
+        state["stage"] = stage
+        sys.stderr.flush()
+
+    return show
+
+
+def _run_solve(args):
+    from pydantic import ValidationError
+
+    from core.config import ExtraDeflector, RunConfig, describe_errors
+    from core.pipeline import run_pipeline
+
+    fields = {"sources": args.sources, "catalog": args.catalog, "missing": args.missing, "start": args.start,
+              "end": args.end, "mode": args.mode, "solver": args.solver, "fix_attitude": args.fix_attitude,
+              "keep_parallax_zero_point": args.keep_parallax_zero_point, "knot_seconds": args.knot_seconds,
+              "seed": args.seed}
+    try:
+        fields["extra_deflectors"] = [ExtraDeflector.from_spec(s) for s in args.extra_deflector]
+    except ValueError as exc:
+        raise ValueError(f"--extra-deflector: {exc}") from None
+    try:
+        config = RunConfig(**{k: v for k, v in fields.items() if v is not None})
+    except ValidationError as exc:
+        raise ValueError("--" + describe_errors(exc).replace("_", "-", 1)) from None
+    if config.sources > args.max_sources:
+        raise ValueError(f"--sources must be within 1..{args.max_sources}, got {config.sources}")
+    doc = run_pipeline(config, args.out, progress=_progress_bar())
+    if args.json:
+        return _print_json(doc)
+    print(f"run folder: {args.out}")
+    print(f"sources {doc['n_sources']}, observations {doc['n_observations']}, missing: {', '.join(config.missing) or 'none'}")
+    print(f"{'kappa [uas]':>12}{'E% (zero-point removed)':>26}{'E% raw':>10}")
+    for kappa, e, raw in zip(doc["kappa"], doc["E_percent"], doc["E_percent_raw"]):
+        print(f"{kappa:>12g}{e:>26.3f}{raw:>10.3f}")
+    print(f"max |error| {doc['max_abs_error']:.4f} uas (raw {doc['max_abs_error_raw']:.4f}); "
+          f"parallax zero-point {doc['parallax_zero_point_uas']:.4f} uas")
+    print(f"{'parameter':<16}{'median':>11}{'std':>11}{'max |.|':>11}")
+    for name, summary in doc["parameters"].items():
+        print(f"{name:<16}{summary['median']:>11.4f}{summary['std']:>11.4f}{summary['max_abs']:>11.4f}")
+
+
 def build_parser():
     """The argument parser with every command; returns (parser, subparsers) for extension."""
     parser = _Parser(prog="gaiarel", description="Gaia relativity model and catalogue-error experiments")
@@ -126,6 +179,27 @@ def build_parser():
     _add_source_options(p, with_position=False)
     p.add_argument("--step-days", type=float, default=None, help="coarse sampling step, days (default 1)")
     p.set_defaults(run=_run_encounter)
+
+    p = sub.add_parser("solve", help="the catalogue-error experiment: full-model data fitted with a truncated model")
+    p.add_argument("--sources", type=int, default=None, help="number of sources (default 100000)")
+    p.add_argument("--catalog", default=None, help="gaia-bright (default), uniform, or a CSV/FITS/VOTable path")
+    p.add_argument("--missing", default=None,
+                   help="comma-separated effects left out of the fitting model (default jupiter; 'none')")
+    p.add_argument("--extra-deflector", action="append", default=[], metavar="SPEC",
+                   help="mass_mjup=..,x_au=..,y_au=..,z_au=..[,vx_kms=..] in the generating model only")
+    p.add_argument("--start", default=None, help="start, ISO TDB (default 2014-01-01T00:00)")
+    p.add_argument("--end", default=None, help="end, ISO TDB (default 2019-01-01T00:00)")
+    p.add_argument("--mode", choices=("linear", "iterative"), default=None)
+    p.add_argument("--solver", choices=("pcg", "si"), default=None, help="PCG (default) or simple iteration")
+    p.add_argument("--fix-attitude", action="store_true", default=None, help="fix the attitude to truth")
+    p.add_argument("--keep-parallax-zero-point", action="store_true", default=None,
+                   help="compute the statistics without removing the global parallax zero-point")
+    p.add_argument("--knot-seconds", type=float, default=None, help="attitude knot interval, s (default automatic)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--max-sources", type=int, default=5_000_000, help=argparse.SUPPRESS)
+    p.add_argument("--out", default="gaiarel-run", help="run folder (default ./gaiarel-run)")
+    p.add_argument("--json", action="store_true", help="print stats.json")
+    p.set_defaults(run=_run_solve)
     return parser, sub
 
 

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.constants import UAS
+from core.constants import C_KMS, UAS
+from core.vectors import norm
 from core.grem import coordinate_direction, direction_partials, normal_triad
 from core.grem.source import time_since_epoch_yr
 from core.scanning import field_angles, srs_components
@@ -108,8 +109,10 @@ class Partials:
 def design_partials(params, transits, law, observer, dtype=np.float64):
     """Partials of eta and zeta with respect to source and attitude unknowns at the given parameters.
 
-    d eta/d s = sec(zeta) m^T A^T dk/ds, d zeta/d s = n^T A^T dk/ds (m, n the local SRS triad);
+    d eta/d s = sec(zeta) m^T A^T du/ds, d zeta/d s = n^T A^T du/ds (m, n the local SRS triad);
     d eta/d theta = (tan zeta cos phi, tan zeta sin phi, -1), d zeta/d theta = (-sin phi, cos phi, 0).
+    u is the aberrated direction <k + v/c> and du/ds = (I - u u^T) dk/ds / |k + v/c|, which keeps the partials
+    exact to ~1e-8 relative (light deflection changes them by < 1e-6 except within arcminutes of a planet).
     """
     m = len(transits)
     source = np.empty((m, 2, 5), dtype=dtype)
@@ -118,13 +121,17 @@ def design_partials(params, transits, law, observer, dtype=np.float64):
         t = transits.t_jd[sl]
         src = transits.source_index[sl]
         ra, dec, plx, pmra, pmdec = params.take(src)
-        x_obs, _ = observer.state(t)
+        x_obs, v_obs = observer.state(t)
         k = coordinate_direction(ra, dec, plx, pmra, pmdec, params.epoch_jd, t, x_obs)
         _, _, l = normal_triad(ra, dec)
         tau = time_since_epoch_yr(l, t, params.epoch_jd, x_obs)
         dk = direction_partials(k, ra, dec, tau, x_obs)  # (M, 5, 3), per rad (rad/yr)
+        k_beta = k + v_obs / C_KMS
+        scale = norm(k_beta)[:, None, None]
+        u = k_beta / scale[:, :, 0]
+        dk = (dk - np.einsum("mki,mi->mk", dk, u)[..., None] * u[:, None, :]) / scale
         attitude = law.attitude_matrix(t)
-        us = srs_components(attitude, k)
+        us = srs_components(attitude, u)
         phi = np.arctan2(us[:, 1], us[:, 0])
         zeta = np.arctan2(us[:, 2], np.hypot(us[:, 0], us[:, 1]))
         cp, sp, cz, sz = np.cos(phi), np.sin(phi), np.cos(zeta), np.sin(zeta)

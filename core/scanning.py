@@ -324,7 +324,11 @@ def field_angles(attitude, u_icrs, fov, *, basic_angle_rad=BASIC_ANGLE_RAD):
     phi = np.arctan2(us[..., 1], us[..., 0])
     zeta = np.arctan2(us[..., 2], np.hypot(us[..., 0], us[..., 1]))
     sign = 1.0 - 2.0 * np.asarray(fov, dtype=np.float64)  # +1 preceding, -1 following
-    return wrap_pi(phi - sign * 0.5 * basic_angle_rad), zeta, phi
+    # eta as the azimuth about the field's own axis, so that its rounding is relative to eta (~0 at a
+    # transit), not to phi (~0.93 rad): 1e-20 rad instead of 1e-16 rad for uas-level differences.
+    c, s = np.cos(0.5 * basic_angle_rad), sign * np.sin(0.5 * basic_angle_rad)
+    eta = np.arctan2(c * us[..., 1] - s * us[..., 0], c * us[..., 0] + s * us[..., 1])
+    return eta, zeta, phi
 
 
 def wrap_pi(angle_rad):

@@ -192,6 +192,21 @@ def _transit_kernel(chunk_edges_s, prm, table, u, order, pix_start, pix_center, 
         out_theta[base:base + n] = out_theta[perm]
 
 
+@njit(cache=True, parallel=True)
+def _compact(offsets, found, t_start_jd, src, tau, fov, zeta, theta):
+    """Gather the found[c] leading slots of every chunk into contiguous arrays; elapsed s -> TDB JD."""
+    dest = np.zeros(found.shape[0] + 1, np.int64)
+    dest[1:] = np.cumsum(found)
+    out = (np.empty(dest[-1], np.int32), np.empty(dest[-1]), np.empty(dest[-1], np.int8), np.empty(dest[-1]),
+           np.empty(dest[-1]))
+    for c in prange(found.shape[0]):
+        for i in range(found[c]):
+            j, k = dest[c] + i, offsets[c] + i
+            out[0][j], out[1][j], out[2][j] = src[k], t_start_jd + tau[k] / SECONDS_PER_DAY, fov[k]
+            out[3][j], out[4][j] = zeta[k], theta[k]
+    return out
+
+
 def _batches(slots_per_chunk, max_slots):
     """Split chunk indices into consecutive batches of at most max_slots slots (at least one chunk each)."""
     cum = np.cumsum(slots_per_chunk)
@@ -237,11 +252,9 @@ def find_transits(law, directions, t_start_jd, t_end_jd, *, progress=None, max_b
         _transit_kernel(edges[first:last + 1], *common, index.order, index.pix_start, index.pix_center,
                         sin_band_pix, math.sin(band), 0.5 * law.basic_angle_rad, law.spin_rate_rad_s, offsets, *out,
                         found)
-        keep = np.arange(offsets[-1]) - np.repeat(offsets[:-1], slots) < np.repeat(found, slots)
-        for column, a in zip(parts, out):
-            column.append(a[keep])
-        parts[1][-1] = law.t_start_jd + parts[1][-1] / SECONDS_PER_DAY
-        del out, keep
+        for column, a in zip(parts, _compact(offsets, found, law.t_start_jd, *out)):
+            column.append(a)
+        del out
         if progress is not None:
             progress(last / n_chunks)
     columns = []
