@@ -26,6 +26,8 @@ from core.stats import PARAMETERS, error_statistics
 from core.time import iso_to_jd
 from core.transits import find_transits
 
+# The stages reported to progress(stage, fraction), in order.
+STAGES = ("catalogue", "transits", "partials", "observations", "solve", "statistics", "write")
 # Target number of AL observations per attitude knot interval (agis.md: 50-150), and the allowed knot range.
 OBSERVATIONS_PER_KNOT = 100
 KNOT_SECONDS_RANGE = (10.0, 86_400.0)

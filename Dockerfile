@@ -1,0 +1,23 @@
+# gaiarel job service: API under /api (docs at /docs), runs persisted in the /data volume.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+
+WORKDIR /opt/gaiarel
+COPY pyproject.toml README.md ./
+COPY core ./core
+COPY app ./app
+COPY static ./static
+RUN pip install . \
+    && useradd --create-home --uid 10001 gaiarel \
+    && mkdir -p /data \
+    && chown gaiarel /data
+
+ENV GAIAREL_DATA_DIR=/data \
+    GAIAREL_STATIC_RUNS_DIR=/opt/gaiarel/static/runs
+VOLUME ["/data"]
+USER gaiarel
+EXPOSE 8000
+HEALTHCHECK --interval=30s --timeout=5s \
+    CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4)"
+CMD ["gaiarel", "serve", "--host", "0.0.0.0"]

@@ -1,0 +1,1 @@
+"""HTTP layer: dependencies, problem details, body-size limit and the routers under /api."""

@@ -1,0 +1,42 @@
+"""Dependencies injected into the routes (settings, services, bearer-token check)."""
+
+import secrets
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from starlette.exceptions import HTTPException
+
+from app.services.runs import RunService
+from app.settings import Settings
+
+_bearer = HTTPBearer(auto_error=False, description="needed for POST and DELETE when GAIAREL_API_TOKEN is set")
+
+
+def get_settings(request: Request) -> Settings:
+    """The app's settings."""
+    return request.app.state.settings
+
+
+def get_run_service(request: Request) -> RunService:
+    """The app's runs service."""
+    return request.app.state.run_service
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+RunServiceDep = Annotated[RunService, Depends(get_run_service)]
+
+
+def require_token(
+    settings: SettingsDep, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> None:
+    """401 unless the API token is unset or presented as 'Authorization: Bearer TOKEN'."""
+    token = settings.api_token
+    if token is None:
+        return
+    presented = credentials.credentials if credentials and credentials.scheme.lower() == "bearer" else ""
+    if not secrets.compare_digest(presented.encode(), token.get_secret_value().encode()):
+        raise HTTPException(401, detail="missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
+
+
+TokenDep = Depends(require_token)

@@ -1,0 +1,10 @@
+"""All routers, mounted under /api."""
+
+from fastapi import APIRouter
+
+from app.api.routes import grem, health, runs
+
+api_router = APIRouter(prefix="/api")
+api_router.include_router(runs.router)
+api_router.include_router(grem.router)
+api_router.include_router(health.router)

@@ -1,0 +1,1 @@
+"""Jobs: the SQLite run store and the worker processes that compute runs."""

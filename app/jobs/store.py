@@ -1,0 +1,251 @@
+"""SQLite store of runs (WAL mode), shared by the server process and its worker processes.
+
+Status transitions: queued -> running | cancelled; running -> done | failed | cancelled | queued (re-queued
+after a restart). done, failed and cancelled are final. A claimed run carries a random lease; a worker's
+progress and result are recorded only while the run is still running under that lease, so a cancelled or
+re-queued run can never be overwritten by a stale worker.
+"""
+
+import json
+import re
+import secrets
+import sqlite3
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+RUN_ID_RE = re.compile(r"[a-z0-9-]{1,64}")
+STATUSES = ("queued", "running", "done", "failed", "cancelled")
+ACTIVE_STATUSES = ("queued", "running")
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    id TEXT PRIMARY KEY,
+    config TEXT NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('queued', 'running', 'done', 'failed', 'cancelled')),
+    stage TEXT,
+    progress REAL NOT NULL DEFAULT 0 CHECK (progress BETWEEN 0 AND 1),
+    created_at TEXT NOT NULL,
+    started_at TEXT,
+    finished_at TEXT,
+    error TEXT,
+    read_only INTEGER NOT NULL DEFAULT 0,
+    lease TEXT
+);
+CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, created_at);
+CREATE INDEX IF NOT EXISTS runs_by_created ON runs (created_at);
+"""
+
+
+def is_valid_run_id(run_id: str) -> bool:
+    """True for ids that may name a run folder: 1-64 of [a-z0-9-] (uuid hex ids and precomputed names)."""
+    return isinstance(run_id, str) and RUN_ID_RE.fullmatch(run_id) is not None
+
+
+def run_path(base: Path, run_id: str) -> Path:
+    """base/run_id, refusing any id that is not a valid run id (never a path built from raw input)."""
+    if not is_valid_run_id(run_id):
+        raise ValueError(f"invalid run id {run_id!r}")
+    return base / run_id
+
+
+def utc_now() -> str:
+    """Current UTC time as an ISO string to the millisecond."""
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One row of the runs table."""
+
+    id: str
+    config: dict
+    status: str
+    stage: str | None
+    progress: float
+    created_at: str
+    started_at: str | None
+    finished_at: str | None
+    error: str | None
+    read_only: bool
+
+    @classmethod
+    def from_row(cls, row: sqlite3.Row) -> "RunRecord":
+        return cls(
+            id=row["id"], config=json.loads(row["config"]), status=row["status"], stage=row["stage"],
+            progress=row["progress"], created_at=row["created_at"], started_at=row["started_at"],
+            finished_at=row["finished_at"], error=row["error"], read_only=bool(row["read_only"]),
+        )
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A run taken off the queue, with the lease its worker must present."""
+
+    record: RunRecord
+    lease: str
+
+
+class RunStore:
+    """Runs table in one SQLite file; a fresh connection per call, safe across threads and processes."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    @contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA busy_timeout = 30000")
+            yield conn
+        finally:
+            conn.close()
+
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        with self._connect() as conn:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+
+    def initialize(self) -> None:
+        """Create the file and table if needed and switch the database to WAL mode."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with self._connect() as conn:
+            conn.execute("PRAGMA journal_mode = WAL")
+            conn.executescript(_SCHEMA)
+
+    def journal_mode(self) -> str:
+        """The database's journal mode ('wal' once initialised)."""
+        with self._connect() as conn:
+            return conn.execute("PRAGMA journal_mode").fetchone()[0]
+
+    def add(self, run_id: str, config: dict) -> RunRecord:
+        """Insert a new queued run."""
+        with self._connect() as conn:
+            conn.execute(
+                "INSERT INTO runs (id, config, status, created_at) VALUES (?, ?, 'queued', ?)",
+                (run_id, json.dumps(config), utc_now()),
+            )
+        return self.get(run_id)
+
+    def get(self, run_id: str) -> RunRecord | None:
+        """The run, or None."""
+        with self._connect() as conn:
+            row = conn.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+        return RunRecord.from_row(row) if row else None
+
+    def page(self, offset: int = 0, limit: int = 100) -> tuple[list[RunRecord], int]:
+        """A page of runs, newest first, and the total count."""
+        with self._connect() as conn:
+            rows = conn.execute(
+                "SELECT * FROM runs ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?", (limit, offset)
+            ).fetchall()
+            count = conn.execute("SELECT count(*) FROM runs").fetchone()[0]
+        return [RunRecord.from_row(row) for row in rows], count
+
+    def count_by_status(self) -> dict[str, int]:
+        """Number of runs in each status."""
+        with self._connect() as conn:
+            rows = conn.execute("SELECT status, count(*) FROM runs GROUP BY status").fetchall()
+        return {status: 0 for status in STATUSES} | {row[0]: row[1] for row in rows}
+
+    def claim_next(self, max_running: int) -> Claim | None:
+        """Atomically move the oldest queued run to running, unless max_running runs already run."""
+        lease = secrets.token_hex(16)
+        with self._transaction() as conn:
+            if conn.execute("SELECT count(*) FROM runs WHERE status = 'running'").fetchone()[0] >= max_running:
+                return None
+            row = conn.execute(
+                "SELECT id FROM runs WHERE status = 'queued' ORDER BY created_at, rowid LIMIT 1"
+            ).fetchone()
+            if row is None:
+                return None
+            conn.execute(
+                "UPDATE runs SET status = 'running', stage = 'starting', progress = 0, started_at = ?, lease = ? "
+                "WHERE id = ?",
+                (utc_now(), lease, row["id"]),
+            )
+            record = RunRecord.from_row(conn.execute("SELECT * FROM runs WHERE id = ?", (row["id"],)).fetchone())
+        return Claim(record, lease)
+
+    def report_progress(self, run_id: str, lease: str, stage: str, progress: float) -> bool:
+        """Record a running run's stage and progress (never decreasing); False if the lease is stale."""
+        fraction = min(max(float(progress), 0.0), 1.0)
+        with self._connect() as conn:
+            cursor = conn.execute(
+                "UPDATE runs SET stage = ?, progress = max(progress, ?) "
+                "WHERE id = ? AND lease = ? AND status = 'running'",
+                (stage, fraction, run_id, lease),
+            )
+        return cursor.rowcount == 1
+
+    def finish(self, run_id: str, lease: str, status: str, error: str | None = None) -> bool:
+        """Move a running run to done or failed; False if it is no longer running under this lease."""
+        if status not in ("done", "failed"):
+            raise ValueError(f"finish: status must be done or failed, got {status!r}")
+        progress = "1" if status == "done" else "progress"
+        with self._connect() as conn:
+            cursor = conn.execute(
+                f"UPDATE runs SET status = ?, stage = ?, progress = {progress}, finished_at = ?, error = ?, "
+                "lease = NULL WHERE id = ? AND lease = ? AND status = 'running'",
+                (status, status, utc_now(), error, run_id, lease),
+            )
+        return cursor.rowcount == 1
+
+    def cancel(self, run_id: str) -> bool:
+        """Move a queued or running run to cancelled; False if it is not active."""
+        with self._connect() as conn:
+            cursor = conn.execute(
+                "UPDATE runs SET status = 'cancelled', stage = 'cancelled', finished_at = ?, lease = NULL "
+                "WHERE id = ? AND status IN ('queued', 'running') AND read_only = 0",
+                (utc_now(), run_id),
+            )
+        return cursor.rowcount == 1
+
+    def delete(self, run_id: str) -> bool:
+        """Remove a finished, writable run's record; False if there is none."""
+        with self._connect() as conn:
+            cursor = conn.execute(
+                "DELETE FROM runs WHERE id = ? AND read_only = 0 AND status IN ('done', 'failed', 'cancelled')",
+                (run_id,),
+            )
+        return cursor.rowcount == 1
+
+    def recover_interrupted(self, requeue: bool, reason: str) -> list[str]:
+        """Fail (or re-queue) every run left running, recording the reason; returns their ids."""
+        with self._transaction() as conn:
+            ids = [row[0] for row in conn.execute("SELECT id FROM runs WHERE status = 'running'")]
+            if requeue:
+                conn.execute(
+                    "UPDATE runs SET status = 'queued', stage = NULL, progress = 0, started_at = NULL, "
+                    "lease = NULL, error = ? WHERE status = 'running'",
+                    (f"{reason}; re-queued",),
+                )
+            else:
+                conn.execute(
+                    "UPDATE runs SET status = 'failed', stage = 'failed', finished_at = ?, lease = NULL, error = ? "
+                    "WHERE status = 'running'",
+                    (utc_now(), reason),
+                )
+        return ids
+
+    def sync_read_only(self, runs: dict[str, tuple[dict, str]]) -> None:
+        """Make the read-only done runs exactly `runs` (id -> (config, finished_at)); writable runs win ids."""
+        with self._transaction() as conn:
+            stale = [row[0] for row in conn.execute("SELECT id FROM runs WHERE read_only = 1") if row[0] not in runs]
+            conn.executemany("DELETE FROM runs WHERE id = ?", [(run_id,) for run_id in stale])
+            conn.executemany(
+                "INSERT INTO runs (id, config, status, stage, progress, created_at, started_at, finished_at, "
+                "read_only) VALUES (?, ?, 'done', 'done', 1, ?, ?, ?, 1) "
+                "ON CONFLICT (id) DO UPDATE SET config = excluded.config, created_at = excluded.created_at, "
+                "started_at = excluded.started_at, finished_at = excluded.finished_at WHERE runs.read_only = 1",
+                [(run_id, json.dumps(config), stamp, stamp, stamp) for run_id, (config, stamp) in runs.items()],
+            )

@@ -1,0 +1,163 @@
+"""Worker processes: one 'spawn' process per running job, supervised by a thread of the server.
+
+The server's event loop never computes. `JobManager` claims queued runs from the store (at most
+`max_concurrent_jobs` at once), starts `run_job` in a fresh process for each, terminates a process when
+its run is cancelled, and fails a run whose process dies without recording a result. A worker exits on
+its own if the server process dies, so a killed server leaves no orphan computing.
+"""
+
+import logging
+import multiprocessing
+import os
+import threading
+import time
+import traceback
+from multiprocessing.process import BaseProcess
+from pathlib import Path
+
+from app.jobs.store import RunStore, run_path
+from core.pipeline import STAGES as PIPELINE_STAGES
+
+log = logging.getLogger(__name__)
+
+SUPERVISE_INTERVAL_S = 0.25
+PROGRESS_INTERVAL_S = 0.2
+RESTART_REASON = "interrupted by server restart"
+SHUTDOWN_REASON = "interrupted by server shutdown"
+THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+# The stages core.pipeline.run_pipeline reports, in order, each with a fraction 0..1 of its own.
+
+
+def overall_progress(stage: str, fraction: float) -> float:
+    """A stage and its own fraction -> progress of the whole run, 0..1 (0 for a stage not listed)."""
+    if stage == "done":
+        return 1.0
+    if stage not in PIPELINE_STAGES:
+        return 0.0  # the store keeps the progress reached so far
+    return (PIPELINE_STAGES.index(stage) + min(max(float(fraction), 0.0), 1.0)) / len(PIPELINE_STAGES)
+
+
+class _ProgressReporter:
+    """The pipeline's progress callback: writes to the store at most every PROGRESS_INTERVAL_S per stage."""
+
+    def __init__(self, store: RunStore, run_id: str, lease: str):
+        self.store, self.run_id, self.lease = store, run_id, lease
+        self._stage, self._last = None, 0.0
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        now = time.monotonic()
+        if stage != self._stage or fraction >= 1.0 or now - self._last >= PROGRESS_INTERVAL_S:
+            self.store.report_progress(self.run_id, self.lease, str(stage), overall_progress(str(stage), fraction))
+            self._stage, self._last = stage, now
+
+
+def _exit_with_parent() -> None:
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        threading.Thread(target=lambda: (parent.join(), os._exit(3)), daemon=True).start()
+
+
+def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict) -> None:
+    """Process entry point: run the pipeline for one run and record done or failed in the store."""
+    _exit_with_parent()
+    store = RunStore(Path(db_path))
+    try:
+        from core.config import RunConfig
+        from core.pipeline import run_pipeline
+
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        run_pipeline(RunConfig.model_validate(config), Path(run_dir), _ProgressReporter(store, run_id, lease))
+    except Exception as exc:
+        traceback.print_exc()
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        store.finish(run_id, lease, "failed", error=f"{type(exc).__name__}: {message}"[:2000])
+    else:
+        store.finish(run_id, lease, "done")
+
+
+class JobManager:
+    """Starts queued runs in worker processes, at most max_concurrent of them at once."""
+
+    def __init__(self, store: RunStore, runs_dir: Path, max_concurrent: int, threads: int | None = None):
+        self.store, self.runs_dir, self.max_concurrent, self.threads = store, runs_dir, max_concurrent, threads
+        self._context = multiprocessing.get_context("spawn")
+        self._processes: dict[str, tuple[BaseProcess, str]] = {}
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        """Start supervising (call once, after the store's start-up recovery)."""
+        if self.threads:  # inherited by every spawned worker; this server process itself never computes
+            os.environ.update({name: str(self.threads) for name in THREAD_ENV_VARS})
+        self._thread = threading.Thread(target=self._supervise, name="gaiarel-jobs", daemon=True)
+        self._thread.start()
+
+    def stop(self, requeue: bool) -> None:
+        """Stop supervising, terminate running workers and fail or re-queue their runs."""
+        self._stopping.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join()
+        with self._lock:
+            for process, _ in self._processes.values():
+                _terminate(process)
+            self._processes.clear()
+        self.store.recover_interrupted(requeue=requeue, reason=SHUTDOWN_REASON)
+
+    def wake(self) -> None:
+        """Look at the queue now rather than at the next tick."""
+        self._wake.set()
+
+    def cancel(self, run_id: str) -> bool:
+        """Cancel a queued or running run, terminating its worker; False if it was not active."""
+        with self._lock:
+            cancelled = self.store.cancel(run_id)
+            if cancelled and run_id in self._processes:
+                self._processes[run_id][0].terminate()
+        self._wake.set()
+        return cancelled
+
+    def _supervise(self) -> None:
+        while not self._stopping.is_set():
+            try:
+                with self._lock:
+                    self._reap()
+                    self._fill()
+            except Exception:  # keep supervising through a transient store error (e.g. a locked database)
+                log.exception("job supervisor")
+            self._wake.wait(SUPERVISE_INTERVAL_S)
+            self._wake.clear()
+
+    def _reap(self) -> None:
+        for run_id, (process, lease) in list(self._processes.items()):
+            if process.exitcode is None:
+                continue
+            process.join()
+            del self._processes[run_id]
+            self.store.finish(run_id, lease, "failed", error=f"worker process exited with code {process.exitcode}")
+
+    def _fill(self) -> None:
+        while len(self._processes) < self.max_concurrent and not self._stopping.is_set():
+            claim = self.store.claim_next(self.max_concurrent)
+            if claim is None:
+                return
+            run_id = claim.record.id
+            run_dir = run_path(self.runs_dir, run_id)
+            process = self._context.Process(
+                target=run_job,
+                args=(str(self.store.path), run_id, claim.lease, str(run_dir), claim.record.config),
+                name=f"gaiarel-run-{run_id}",
+                daemon=False,
+            )
+            process.start()
+            self._processes[run_id] = (process, claim.lease)
+
+
+def _terminate(process: BaseProcess, grace_s: float = 5.0) -> None:
+    process.terminate()
+    process.join(grace_s)
+    if process.exitcode is None:
+        process.kill()
+        process.join()

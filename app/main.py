@@ -1,0 +1,53 @@
+"""The FastAPI application factory."""
+
+import asyncio
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from app import __version__
+from app.api.middleware import BodySizeLimit
+from app.api.problems import install_problem_handlers
+from app.api.routes import api_router
+from app.jobs.store import RunStore
+from app.jobs.workers import RESTART_REASON, JobManager
+from app.services.runs import RunService
+from app.settings import Settings
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the app; its lifespan recovers interrupted runs, lists precomputed ones and runs the job manager."""
+    settings = settings or Settings()
+    store = RunStore(settings.db_path)
+    manager = JobManager(store, settings.runs_dir, settings.max_concurrent_jobs, threads=settings.workers)
+    service = RunService(settings, store, manager)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        store.initialize()
+        store.recover_interrupted(requeue=settings.requeue_interrupted, reason=RESTART_REASON)
+        service.sync_precomputed()
+        manager.start()
+        try:
+            yield
+        finally:
+            await asyncio.to_thread(manager.stop, settings.requeue_interrupted)
+
+    app = FastAPI(
+        title="gaiarel",
+        version=__version__,
+        description="Catalogue errors of a truncated Gaia relativity model: runs, results and GREM tools.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.run_service = service
+    install_problem_handlers(app)
+    app.include_router(api_router)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["Authorization", "Content-Type"],
+        )
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app

@@ -1,0 +1,228 @@
+"""API schemas, one family per resource: runs, run results, GREM tools, health, problems."""
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from core.config import CATALOG_NAMES, RunConfig
+
+RunStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+MapParameter = Literal["ra_cosdec_uas", "dec_uas", "parallax_uas", "pmra_uas_yr", "pmdec_uas_yr"]
+
+
+# --- problems (RFC 9457) ---------------------------------------------------------------------------------
+
+class ProblemField(BaseModel):
+    """One invalid input: where it is and what is wrong."""
+
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class Problem(BaseModel):
+    """An RFC 9457 problem details document (media type application/problem+json)."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    errors: list[ProblemField] | None = None
+
+
+# --- runs ------------------------------------------------------------------------------------------------
+
+class RunCreate(RunConfig):
+    """A run to submit: the fields of `gaiarel solve`; the catalogue must be a built-in name."""
+
+    catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+
+
+class RunCreated(BaseModel):
+    """The answer to a submission."""
+
+    id: str
+    status: Literal["queued"] = "queued"
+
+
+class RunPublic(BaseModel):
+    """A run's state: progress 0..1 of the whole run; error holds why it failed or was re-queued."""
+
+    id: str
+    status: RunStatus
+    stage: str | None
+    progress: float = Field(ge=0, le=1)
+    config: dict[str, Any]
+    created_at: str
+    started_at: str | None
+    finished_at: str | None
+    error: str | None
+    read_only: bool
+
+
+class RunList(BaseModel):
+    """A page of runs, newest first, with the total count."""
+
+    data: list[RunPublic]
+    count: int
+
+
+class RunDeletion(BaseModel):
+    """What DELETE did: cancelled an active run, or removed a finished one with its artefacts."""
+
+    id: str
+    action: Literal["cancelled", "removed"]
+
+
+# --- run results -----------------------------------------------------------------------------------------
+
+class ParameterStats(BaseModel):
+    """Summary of one parameter's errors."""
+
+    model_config = ConfigDict(extra="allow")
+
+    median: float | None = None
+    std: float | None = None
+    max_abs: float | None = None
+    q1: float | None = None
+    q3: float | None = None
+    min: float | None = None
+    max: float | None = None
+
+
+class Stats(BaseModel):
+    """The stats.json document of a finished run (see architecture.md); further keys are passed through."""
+
+    model_config = ConfigDict(extra="allow")
+
+    config: dict[str, Any] | None = None
+    n_sources: int | None = None
+    n_observations: int | None = None
+    kappa: list[float] | None = None
+    E_percent: list[float | None] | None = None
+    max_abs_error: float | None = None
+    E_percent_raw: list[float | None] | None = None
+    max_abs_error_raw: float | None = None
+    parallax_zero_point_uas: float | None = None
+    frame: dict[str, Any] | None = None
+    parameters: dict[str, ParameterStats] | None = None
+    histograms: dict[str, Any] | None = None
+    convergence: list[dict[str, Any]] | None = None
+    timings_s: dict[str, Any] | None = None
+    versions: dict[str, Any] | None = None
+
+
+class ErrorTable(BaseModel):
+    """Rows offset..offset+limit of errors.fits, as columns; count is the total number of rows."""
+
+    count: int
+    offset: int
+    limit: int
+    columns: dict[str, list[float | int | None]]
+
+
+class SkyMap(BaseModel):
+    """A HEALPix map of one parameter's errors; null marks an empty pixel."""
+
+    parameter: MapParameter
+    nside: int
+    ordering: Literal["RING", "NESTED"]
+    values: list[float | None]
+
+
+# --- GREM tools (track, encounter, limb) -----------------------------------------------------------------
+
+class TrackQuery(BaseModel):
+    """One source and the period of its track (Julian epochs); bodies as 'sun,jupiter'."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    ra: float = Field(ge=0, lt=360, description="deg")
+    dec: float = Field(ge=-90, le=90, description="deg")
+    parallax: float = Field(ge=0, le=1_000, description="mas")
+    pmra: float = Field(0.0, ge=-1e5, le=1e5, description="mas/yr")
+    pmdec: float = Field(0.0, ge=-1e5, le=1e5, description="mas/yr")
+    epoch: float = Field(2016.0, ge=1900, le=2053, description="Julian epoch of the parameters")
+    start: float = Field(ge=1900, le=2053, description="Julian epoch")
+    end: float = Field(ge=1900, le=2053, description="Julian epoch")
+    step_days: float = Field(1.0, gt=0, le=3_650)
+    bodies: str = Field("sun", pattern=r"^[a-z]+(,[a-z]+)*$", max_length=200)
+
+
+class EncounterQuery(BaseModel):
+    """A close encounter of a source with a body at epoch tc, offset (eps_ra, eps_dec) arcsec from its centre."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    body: str = Field("jupiter", pattern=r"^[a-z]+$", max_length=20)
+    tc: float = Field(ge=1900, le=2053, description="Julian epoch of closest approach")
+    eps_ra: float = Field(ge=-3_600, le=3_600, description="arcsec")
+    eps_dec: float = Field(ge=-3_600, le=3_600, description="arcsec")
+    parallax: float = Field(0.0, ge=0, le=1_000, description="mas")
+    pmra: float = Field(0.0, ge=-1e5, le=1e5, description="mas/yr")
+    pmdec: float = Field(0.0, ge=-1e5, le=1e5, description="mas/yr")
+    epoch: float = Field(2016.0, ge=1900, le=2053)
+    start: float = Field(ge=1900, le=2053)
+    end: float = Field(ge=1900, le=2053)
+    step_days: float | None = Field(None, gt=0, le=3_650, description="null = automatic")
+
+
+class SkyTrack(BaseModel):
+    """Directions along a track, deg."""
+
+    ra_deg: list[float]
+    dec_deg: list[float]
+
+
+class BodyTrack(BaseModel):
+    """Angular distance to one body and its deflection along a track."""
+
+    model_config = ConfigDict(extra="allow")
+
+    psi_deg: list[float]
+    deflection_mas: list[float]
+
+
+class Track(BaseModel):
+    """The `gaiarel track --json` document: coordinate direction k and observed direction n over time."""
+
+    model_config = ConfigDict(extra="allow")
+
+    t_jd: list[float]
+    observer_km: list[list[float]]
+    observer_kms: list[list[float]]
+    k: SkyTrack
+    n: SkyTrack
+    deflection_mas: list[float]
+    per_body: dict[str, BodyTrack]
+    gm_km3_s2: dict[str, float]
+
+
+class Encounter(Track):
+    """The `gaiarel encounter --json` document: the constructed source and its track."""
+
+    source: dict[str, Any]
+    psi_tc_arcsec: float
+    body_radius_tc_arcsec: float
+    peak_deflection_mas: float
+    days_above_1mas: float
+
+
+class LimbRow(BaseModel):
+    """Light deflection at the limb of one body."""
+
+    body: str
+    gm_km3_s2: float
+    radius_km: float
+    limb_deflection_mas: float
+
+
+# --- health ----------------------------------------------------------------------------------------------
+
+class Health(BaseModel):
+    """Liveness and the number of runs in each status."""
+
+    status: Literal["ok"] = "ok"
+    version: str
+    runs: dict[RunStatus, int]

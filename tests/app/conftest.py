@@ -1,0 +1,211 @@
+"""Live-server fixtures: uvicorn in a subprocess on a free loopback port, a temporary DATA_DIR, httpx clients.
+
+Every wait is a bounded poll; nothing sleeps for a fixed time to let the server "settle".
+"""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+SERVE = "import sys; from app.cli_serve import serve; serve(port=int(sys.argv[1]))"
+
+# A small run (finishes in seconds) and a long one (still running when a test cancels it or kills the server).
+SMALL_RUN = {
+    "sources": 2000, "catalog": "uniform", "missing": ["jupiter"],
+    "start": "2014-01-01T00:00", "end": "2014-07-01T00:00",
+}
+LONG_RUN = {
+    "sources": 200_000, "catalog": "uniform", "missing": ["jupiter"],
+    "start": "2014-01-01T00:00", "end": "2019-01-01T00:00",
+}
+FINAL_STATUSES = ("done", "failed", "cancelled")
+
+
+def wait_for(predicate, timeout_s: float, interval_s: float = 0.05, message: str = "condition"):
+    """Poll predicate() until it returns a truthy value (returned) or timeout_s passes (AssertionError)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {message}")
+        time.sleep(interval_s)
+
+
+def free_port() -> int:
+    """A currently unused loopback TCP port."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def spawned_workers_with_env(name: str, value: str) -> set[int]:
+    """PIDs of multiprocessing 'spawn' children whose environment has name=value (Linux /proc)."""
+    needle = f"{name}={value}".encode()
+    pids = set()
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            spawned = b"spawn_main" in (entry / "cmdline").read_bytes()
+            if spawned and needle in (entry / "environ").read_bytes().split(b"\0"):
+                pids.add(int(entry.name))
+        except OSError:
+            continue
+    return pids
+
+
+class LiveServer:
+    """`gaiarel serve` (app.cli_serve.serve) in a subprocess, configured by GAIAREL_* variables."""
+
+    def __init__(self, data_dir: Path, env: dict[str, str], log_path: Path):
+        self.data_dir, self.log_path = data_dir, log_path
+        base = {key: val for key, val in os.environ.items() if not key.startswith("GAIAREL_")}
+        self.env = base | {
+            "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])),
+            "GAIAREL_DATA_DIR": str(data_dir),
+        } | env
+        self.process: subprocess.Popen | None = None
+        self.url = ""
+
+    def start(self, ready_timeout_s: float = 60.0) -> "LiveServer":
+        port = free_port()
+        self.url = f"http://127.0.0.1:{port}"
+        with open(self.log_path, "ab") as log:
+            self.process = subprocess.Popen(
+                [sys.executable, "-c", SERVE, str(port)], env=self.env, cwd=REPO, stdout=log, stderr=subprocess.STDOUT
+            )
+        wait_for(self._ready, ready_timeout_s, interval_s=0.1, message=f"server at {self.url}")
+        return self
+
+    def _ready(self) -> bool:
+        if self.process.poll() is not None:
+            raise AssertionError(f"server exited with {self.process.returncode}:\n{self.log()}")
+        try:
+            return httpx.get(f"{self.url}/api/health", timeout=2.0).status_code == 200
+        except httpx.TransportError:
+            return False
+
+    def client(self, **kwargs) -> httpx.Client:
+        """A client for this server (timeout 30 s unless given)."""
+        return httpx.Client(base_url=self.url, **({"timeout": 30.0} | kwargs))
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def kill(self) -> None:
+        """SIGKILL: no shutdown code runs."""
+        self.process.send_signal(signal.SIGKILL)
+        self.process.wait(30)
+
+    def stop(self) -> None:
+        """Graceful stop (SIGTERM), SIGKILL if it does not exit in 30 s."""
+        if self.process is None or self.process.poll() is not None:
+            return
+        self.process.terminate()
+        try:
+            self.process.wait(30)
+        except subprocess.TimeoutExpired:
+            self.kill()
+
+    def worker_pids(self) -> set[int]:
+        """Job worker processes started with this server's DATA_DIR (alive or orphaned)."""
+        return spawned_workers_with_env("GAIAREL_DATA_DIR", str(self.data_dir))
+
+
+@pytest.fixture
+def start_server(tmp_path):
+    """start_server(data_dir=None, **GAIAREL_settings) -> a started LiveServer; all are stopped afterwards.
+
+    The static runs dir defaults to an empty folder so that tests never see the repository's static/runs.
+    """
+    servers = []
+    empty_static = tmp_path / "static-runs"
+    empty_static.mkdir()
+
+    def start(data_dir: Path | None = None, **settings) -> LiveServer:
+        env = {"GAIAREL_STATIC_RUNS_DIR": str(empty_static)}
+        env |= {f"GAIAREL_{key.upper()}": str(value) for key, value in settings.items()}
+        server = LiveServer(data_dir or tmp_path / "data", env, tmp_path / f"server-{len(servers)}.log")
+        servers.append(server)
+        return server.start()
+
+    yield start
+    for server in servers:
+        server.stop()
+
+
+@pytest.fixture(scope="module")
+def module_server(tmp_path_factory):
+    """One server shared by a module's read-mostly tests (MAX_SOURCES 100000, no token)."""
+    tmp = tmp_path_factory.mktemp("module-server")
+    (tmp / "static").mkdir()
+    server = LiveServer(
+        tmp / "data", {"GAIAREL_STATIC_RUNS_DIR": str(tmp / "static"), "GAIAREL_MAX_SOURCES": "100000"},
+        tmp / "server.log",
+    ).start()
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="session")
+def pipeline_run(tmp_path_factory) -> Path:
+    """A static-runs folder holding one run, 'small-uniform', computed by the real core.pipeline."""
+    from core.config import RunConfig
+    from core.pipeline import run_pipeline
+
+    static = tmp_path_factory.mktemp("static-runs")
+    run_dir = static / "small-uniform"
+    run_dir.mkdir()
+    run_pipeline(RunConfig(**SMALL_RUN), run_dir)
+    assert (run_dir / "stats.json").is_file()
+    return static
+
+
+def submit(client: httpx.Client, body: dict, **kwargs) -> str:
+    """POST a run, check the 202 answer, return its id."""
+    response = client.post("/api/runs", json=body, **kwargs)
+    assert response.status_code == 202, response.text
+    assert response.json()["status"] == "queued"
+    return response.json()["id"]
+
+
+def run_state(client: httpx.Client, run_id: str) -> dict:
+    response = client.get(f"/api/runs/{run_id}")
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def wait_status(client: httpx.Client, run_id: str, statuses, timeout_s: float) -> dict:
+    """Poll a run until its status is one of statuses; return its state."""
+    return wait_for(
+        lambda: (state := run_state(client, run_id))["status"] in statuses and state,
+        timeout_s, message=f"run {run_id} to be {'/'.join(statuses)}",
+    )
+
+
+def assert_problem(response: httpx.Response, status: int) -> dict:
+    """The response is an RFC 9457 problem with this status; returns it."""
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    problem = response.json()
+    assert {"type", "title", "status", "detail"} <= problem.keys()
+    assert problem["status"] == status
+    return problem
+
+
+def error_fields(problem: dict) -> list[str]:
+    """Names of the invalid fields in a validation problem (last string part of each location)."""
+    return [next(str(p) for p in reversed(e["loc"]) if isinstance(p, str)) for e in problem["errors"]]
+
+
+def read_json(path: Path) -> dict:
+    return json.loads(path.read_text())
