@@ -77,7 +77,7 @@ def field_angles_of(params, transits, models, law, observer, attitude_correction
             attitude = attitude @ rotation_matrix(attitude_correction(t))
         for model, (eta, zeta) in zip(models, out):
             s = model.observed_direction(k, t, x_obs, v_obs)
-            eta[sl], zeta[sl], _ = field_angles(attitude, s, transits.fov[sl])
+            eta[sl], zeta[sl], _ = field_angles(attitude, s, transits.fov[sl], basic_angle_rad=law.basic_angle_rad)
         if progress:
             progress(sl.stop / m)
     return out

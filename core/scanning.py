@@ -8,7 +8,7 @@ the independent variable
     Omega(t) = Omega0 + omega_z (t - t0) - C,   C = cos xi (nu - nu0) + sin xi I,
 
 integrated once with DOP853 and tabulated on a uniform lambda grid (cubic Hermite with the exact
-derivatives: the interpolation error is ~1e-16 rad, far below 1 uas). Attitude, SRS -> ICRS:
+derivatives; integration plus interpolation error ~3e-13 rad = 0.06 uas). Attitude, SRS -> ICRS:
 
     A = R_x(eps) R_z(lambda_s) R_x(nu - 90 deg) R_y(90 deg - xi) R_z(Omega),
 

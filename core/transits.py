@@ -4,11 +4,11 @@ Time is cut into chunks shorter than a spin period, so that each field crosses e
 per chunk. In a chunk only sources near the scan great circle can transit: |z . u| < sin(band), band = AC
 half-width + the spin axis' largest motion over half a chunk. A HEALPix (nested) index of the sources
 finds them: pixels whose centre is within band + pixel radius of the great circle, then their sources.
-For each candidate and field the crossing time follows from its SRS azimuth at the chunk start and the
-spin rate; a quadratic prediction of z . u at that time rejects most candidates; the rest are refined by
-Newton's method on eta with the exact attitude (elapsed seconds, |eta| < 1e-13 rad) and kept if the
-crossing lies in the chunk and |zeta| < AC_HALF_WIDTH_RAD. Chunks run in parallel (numba); each chunk's
-transits are sorted by time, so the result is sorted.
+For each candidate and field the crossing time follows from its SRS azimuth at the chunk start and end;
+a quadratic prediction of z . u at that time rejects most candidates; the rest are refined by Newton's
+method on eta with the exact attitude (on elapsed seconds, to their float64 resolution: |eta| < 1e-11 rad
+after 5 years) and kept if the crossing lies in the chunk and |zeta| < AC_HALF_WIDTH_RAD. Chunks run in
+parallel (numba); each chunk's transits are sorted by time, so the result is sorted.
 
 Returned times are float64 TDB JDs, whose resolution (2^-31 day ~ 40 us) is ~2.4 mas of spin phase: at the
 returned t_jd itself |eta| can be up to ~6e-9 rad; the exact crossing lies within half a JD ulp of it.
@@ -24,9 +24,9 @@ from numba import njit, prange
 from core.constants import SECONDS_PER_DAY
 from core.scanning import AC_HALF_WIDTH_RAD, SUN_RATE_MAX_RAD_DAY, law_angles_nb, srs_axes_nb
 
-_CHUNK_SPIN_FRACTION = 0.8  # chunk length / nominal spin period (the spin phase period is longer)
-_PHASE_MARGIN_RAD = 5e-3  # tolerance of the linear crossing prediction (its error is < 1e-4 rad)
-_AC_PREDICTION_MARGIN = 1e-4  # tolerance of the quadratic z . u prediction (its error is < 1e-6)
+_CHUNK_SPIN_FRACTION = 0.8  # chunk length / spin period (a source's azimuth period is 2 pi / omega_z to ~1e-5)
+_PHASE_MARGIN_RAD = 5e-3  # tolerance of the linear crossing prediction (its error is < 2e-5 rad)
+_AC_PREDICTION_MARGIN = 2e-4  # tolerance of the quadratic z . u prediction (its error is < 2e-5)
 _BAND_MARGIN_RAD = 1e-3
 _NEWTON_TOL_S = 1e-6  # last Newton step; the error left is ~1e-5 of it
 _NEWTON_MAX_ITER = 10
@@ -193,18 +193,29 @@ def _transit_kernel(chunk_edges_s, prm, table, u, order, pix_start, pix_center, 
 
 
 @njit(cache=True, parallel=True)
-def _compact(offsets, found, t_start_jd, src, tau, fov, zeta, theta):
-    """Gather the found[c] leading slots of every chunk into contiguous arrays; elapsed s -> TDB JD."""
+def _gather(offsets, found, t_start_jd, slots, store, start):
+    """Copy the found[c] leading slots of every chunk c to `store` from index `start`; elapsed s -> TDB JD."""
     dest = np.zeros(found.shape[0] + 1, np.int64)
     dest[1:] = np.cumsum(found)
-    out = (np.empty(dest[-1], np.int32), np.empty(dest[-1]), np.empty(dest[-1], np.int8), np.empty(dest[-1]),
-           np.empty(dest[-1]))
     for c in prange(found.shape[0]):
         for i in range(found[c]):
-            j, k = dest[c] + i, offsets[c] + i
-            out[0][j], out[1][j], out[2][j] = src[k], t_start_jd + tau[k] / SECONDS_PER_DAY, fov[k]
-            out[3][j], out[4][j] = zeta[k], theta[k]
-    return out
+            j, k = start + dest[c] + i, offsets[c] + i
+            store[0][j], store[1][j], store[2][j] = slots[0][k], t_start_jd + slots[1][k] / SECONDS_PER_DAY, slots[2][k]
+            store[3][j], store[4][j] = slots[3][k], slots[4][k]
+
+
+def _columns(n):
+    """Empty columns of a Transits: source index, time, field, zeta, theta."""
+    return np.empty(n, np.int32), np.empty(n), np.empty(n, np.int8), np.empty(n), np.empty(n)
+
+
+def _grown(store, filled, capacity):
+    """Columns of `capacity` rows holding the first `filled` rows of `store` (None: nothing yet)."""
+    new = _columns(capacity)
+    if store is not None:
+        for a, b in zip(new, store):
+            a[:filled] = b[:filled]
+    return new
 
 
 def _batches(slots_per_chunk, max_slots):
@@ -242,22 +253,25 @@ def find_transits(law, directions, t_start_jd, t_end_jd, *, progress=None, max_b
     sin_band_pix = math.sin(band_pix) if band_pix < math.pi / 2 else 2.0
     common = (law.params, law.table, index.u)
     counts = _count_candidates(edges, *common, index.pix_start, index.pix_center, sin_band_pix, math.sin(band))
-    parts = [[] for _ in range(5)]  # per column, per batch
+    store, filled, slots_done = None, 0, 0
+    total_slots = 2 * int(counts.sum())
     for first, last in _batches(2 * counts, max_batch_slots):
         slots = 2 * counts[first:last]
         offsets = np.concatenate([[0], np.cumsum(slots)])
-        out = (np.empty(offsets[-1], np.int32), np.empty(offsets[-1]), np.empty(offsets[-1], np.int8),
-               np.empty(offsets[-1]), np.empty(offsets[-1]))
+        work = _columns(offsets[-1])
         found = np.zeros(last - first, np.int64)
         _transit_kernel(edges[first:last + 1], *common, index.order, index.pix_start, index.pix_center,
-                        sin_band_pix, math.sin(band), 0.5 * law.basic_angle_rad, law.spin_rate_rad_s, offsets, *out,
+                        sin_band_pix, math.sin(band), 0.5 * law.basic_angle_rad, law.spin_rate_rad_s, offsets, *work,
                         found)
-        for column, a in zip(parts, _compact(offsets, found, law.t_start_jd, *out)):
-            column.append(a)
-        del out
+        n_new, slots_done = int(found.sum()), slots_done + int(offsets[-1])
+        if store is None or filled + n_new > len(store[0]):  # size the result from the yield so far
+            expected = (filled + n_new) * total_slots / max(slots_done, 1)
+            store = _grown(store, filled, int(1.02 * expected) + 1024)
+        _gather(offsets, found, law.t_start_jd, work, store, filled)
+        filled += n_new
+        del work
         if progress is not None:
             progress(last / n_chunks)
-    columns = []
-    while parts:  # concatenate column by column, releasing each column's pieces
-        columns.append(np.concatenate(parts.pop(0)))
-    return Transits(*columns)
+    if store is None:
+        store = _columns(0)
+    return Transits(*(a[:filled] for a in store))
