@@ -111,9 +111,11 @@ def _progress_bar():
     def show(stage, fraction):
         width = 30
         filled = int(round(width * min(max(fraction, 0.0), 1.0)))
+        if state["stage"] not in (None, stage):
+            sys.stderr.write("\n")  # each stage keeps its own finished line
         sys.stderr.write(f"\r{stage:<13}[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
-        if stage != state["stage"] and state["stage"] is not None or stage == "done":
-            sys.stderr.write("\n" if stage == "done" else "")
+        if stage == "done":
+            sys.stderr.write("\n")
         state["stage"] = stage
         sys.stderr.flush()
 

@@ -7,6 +7,8 @@ Run folder: stats.json (architecture.md), errors.fits (one row per source), maps
 import json
 import platform
 import time
+from dataclasses import fields, replace
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
@@ -167,8 +169,6 @@ class Experiment:
 
 
 def _subset(transits, mask):
-    from dataclasses import fields, replace
-
     return replace(transits, **{f.name: getattr(transits, f.name)[mask] for f in fields(transits)})
 
 
@@ -176,8 +176,6 @@ def _versions():
     import healpy
     import jplephem
     import scipy
-
-    from importlib.metadata import PackageNotFoundError, version
 
     try:
         gaiarel = version("gaiarel")
