@@ -10,14 +10,13 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+from core.catalog import CATALOG_NAMES  # noqa: F401  (re-exported: the REST schema takes names only)
 from core.constants import DEFAULT_BODIES
 
 # Effects that can be left out of the fitting (truncated) model.
 EFFECTS = DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
 Effect = Literal[EFFECTS]
 
-# Built-in catalogue names; `catalog` may also be a file path (CLI only, the REST API takes names).
-CATALOG_NAMES = ("gaia-bright", "uniform")
 
 # Span of the JPL DE421 kernel (JD 2414864.5 .. 2471184.5), as TDB calendar dates.
 EPHEMERIS_START = datetime(1899, 7, 29)

@@ -186,14 +186,44 @@ def _versions():
             "ephemeris": default_ephemeris().name}
 
 
-def write_errors_table(path, experiment, errors_uas, n_obs):
-    cat = experiment.catalog
+def write_errors_table(path, catalog, errors_uas, n_obs):
+    """errors.fits: one row per source (source_id, ra_deg, dec_deg, parallax_mas, n_obs, d_<parameter>)."""
     table = Table({
-        "source_id": cat.source_id, "ra_deg": np.degrees(cat.ra_rad), "dec_deg": np.degrees(cat.dec_rad),
-        "parallax_mas": cat.parallax_mas, "n_obs": n_obs.astype(np.int32),
+        "source_id": catalog.source_id, "ra_deg": np.degrees(catalog.ra_rad), "dec_deg": np.degrees(catalog.dec_rad),
+        "parallax_mas": catalog.parallax_mas, "n_obs": n_obs.astype(np.int32),
         **{f"d_{name}": errors_uas[:, i] for i, name in enumerate(PARAMETERS)},
     })
     table.write(path, format="fits", overwrite=True)
+
+
+def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=True, keep_parallax_zero_point=False,
+              extra=None):
+    """Statistics, maps and the run folder from per-source errors (N, 5) in uas, uas/yr; returns stats.json.
+
+    The frame rotation (orientation + spin) is fitted over the solvable sources and removed when
+    `remove_frame`; the global parallax zero-point is removed unless `keep_parallax_zero_point`. `extra` holds
+    the run's own keys (config, n_observations, convergence, timings_s, ...), merged into the document.
+    """
+    run_dir = Path(run_dir)
+    ra, dec = catalog.ra_rad[solvable], catalog.dec_rad[solvable]
+    if remove_frame:
+        eps, omega, frame_free = fit_frame(ra, dec, errors_uas[solvable])
+    else:
+        eps, omega, frame_free = np.zeros(3), np.zeros(3), errors_uas[solvable]
+    stats = error_statistics(frame_free, remove_parallax_zero_point=not keep_parallax_zero_point)
+    cleaned = frame_free.copy()
+    if not keep_parallax_zero_point:
+        cleaned[:, 2] -= stats["parallax_zero_point_uas"]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_maps(run_dir / "maps", median_maps(ra, dec, cleaned))
+    per_source = np.full_like(errors_uas, np.nan)
+    per_source[solvable] = cleaned
+    write_errors_table(run_dir / "errors.fits", catalog, per_source, n_obs)
+    document = {"n_sources": int(np.count_nonzero(solvable)), **stats,
+                "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
+                **(extra or {}), "versions": _versions()}
+    (run_dir / "stats.json").write_text(json.dumps(document, indent=1))
+    return document
 
 
 def run_pipeline(config: RunConfig, run_dir, progress=None):
@@ -203,7 +233,6 @@ def run_pipeline(config: RunConfig, run_dir, progress=None):
     solve, statistics, write).
     """
     progress = progress or _noop
-    run_dir = Path(run_dir)
     start = time.perf_counter()
     experiment = Experiment(config, progress)
     if config.mode == "linear":
@@ -211,36 +240,18 @@ def run_pipeline(config: RunConfig, run_dir, progress=None):
     else:
         errors, solution = experiment.run_iterative(progress)
     progress("statistics", 0.0)
-    tick = time.perf_counter()
-    solved = solution.solvable
-    eps, omega, errors_frame_free = fit_frame(experiment.catalog.ra_rad[solved], experiment.catalog.dec_rad[solved],
-                                              errors[solved])
-    stats = error_statistics(errors_frame_free, remove_parallax_zero_point=not config.keep_parallax_zero_point)
-    map_errors = errors_frame_free.copy()
-    if not config.keep_parallax_zero_point:
-        map_errors[:, 2] -= stats["parallax_zero_point_uas"]
-    maps = median_maps(experiment.catalog.ra_rad[solved], experiment.catalog.dec_rad[solved], map_errors)
-    experiment.timings["statistics"] = time.perf_counter() - tick
-    progress("write", 0.0)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_maps(run_dir / "maps", maps)
-    per_source = np.full_like(errors, np.nan)
-    per_source[solved] = map_errors
     n_obs = np.bincount(experiment.transits.source_index, minlength=len(experiment.catalog))
-    write_errors_table(run_dir / "errors.fits", experiment, per_source, n_obs)
-    experiment.timings["total"] = time.perf_counter() - start
-    document = {
+    extra = {
         "config": config.model_dump(mode="json"),
-        "n_sources": int(solved.sum()),
         "n_observations": int(len(experiment.transits)),
-        **stats,
-        "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
         "convergence": solution.convergence,
         "knot_seconds": experiment.knot_seconds,
         "n_occulted_transits": experiment.n_occulted,
         "timings_s": {k: round(v, 3) for k, v in experiment.timings.items()},
-        "versions": _versions(),
     }
-    (run_dir / "stats.json").write_text(json.dumps(document, indent=1))
+    extra["timings_s"]["total"] = round(time.perf_counter() - start, 3)
+    progress("write", 0.0)
+    document = write_run(run_dir, experiment.catalog, errors, solution.solvable, n_obs,
+                         keep_parallax_zero_point=config.keep_parallax_zero_point, extra=extra)
     progress("done", 1.0)
     return document
