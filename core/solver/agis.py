@@ -44,7 +44,7 @@ def solve_simple_iteration(system, residual_uas, max_iterations=200, tolerance_u
             new_att = pre.solve_attitude(system.scatter_attitude(residual_uas - system.apply_sources(new_src)))
         update = max(np.abs(new_src - x_src).max(initial=0.0), np.abs(new_att - x_att).max(initial=0.0))
         x_src, x_att = new_src, new_att
-        e = residual_uas - system.apply_sources(x_src) - system.apply_attitude(x_att)
+        e = residual_uas - system.apply(x_src, x_att)
         _record(history, iteration, update, system, e, progress, max_iterations)
         if update < tolerance_uas or not system.fit_attitude:
             break
@@ -59,14 +59,14 @@ def solve_pcg(system, residual_uas, max_iterations=200, tolerance_uas=1e-4, prog
     x_src = np.zeros((system.n_sources, 5))
     x_att = np.zeros((system.n_coefficients, 3))
     e = residual_uas.copy()  # observation residual r - J x
-    g_src, g_att = system.scatter_sources(e), system.scatter_attitude(e)  # normal-equation residual
+    g_src, g_att = system.scatter(e)  # normal-equation residual
     z_src, z_att = pre.solve_sources(g_src), pre.solve_attitude(g_att)
     p_src, p_att = z_src.copy(), z_att.copy()
     gz = np.sum(g_src * z_src) + np.sum(g_att * z_att)
     history = []
     for iteration in range(1, max_iterations + 1):
-        jp = system.apply_sources(p_src) + system.apply_attitude(p_att)
-        q_src, q_att = system.scatter_sources(jp), system.scatter_attitude(jp)
+        jp = system.apply(p_src, p_att)
+        q_src, q_att = system.scatter(jp)
         pq = np.sum(p_src * q_src) + np.sum(p_att * q_att)
         if pq <= 0:
             break
