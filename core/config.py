@@ -102,7 +102,7 @@ class RunConfig(BaseModel):
     keep_parallax_zero_point: bool = False
     knot_seconds: float | None = Field(None, gt=0, description="attitude knot interval, s; null = automatic")
     sigma_ac_over_al: float = Field(5.0, gt=0)
-    max_iterations: int = Field(60, ge=1)
+    max_iterations: int = Field(200, ge=1)
     tolerance_uas: float = Field(1e-4, gt=0)
     seed: int = Field(0, ge=0)
 

@@ -12,7 +12,7 @@ def test_defaults_are_the_cli_defaults():
     assert (config.start, config.end) == ("2014-01-01T00:00", "2019-01-01T00:00")
     assert (config.mode, config.solver) == ("linear", "pcg")
     assert (config.fix_attitude, config.keep_parallax_zero_point, config.knot_seconds) == (False, False, None)
-    assert (config.sigma_ac_over_al, config.max_iterations, config.tolerance_uas, config.seed) == (5.0, 60, 1e-4, 0)
+    assert (config.sigma_ac_over_al, config.max_iterations, config.tolerance_uas, config.seed) == (5.0, 200, 1e-4, 0)
     assert config.extra_deflectors == []
 
 
