@@ -102,6 +102,9 @@ class RunConfig(BaseModel):
     keep_parallax_zero_point: bool = False
     knot_seconds: float | None = Field(None, gt=0, description="attitude knot interval, s; null = automatic")
     sigma_ac_over_al: float = Field(5.0, gt=0)
+    primary_sources: int = Field(
+        200_000, gt=0, description="at most this many (random) primary sources determine the attitude; the "
+        "others are solved afterwards with the attitude fixed, one 5x5 system each")
     max_iterations: int = Field(200, ge=1)
     tolerance_uas: float = Field(1e-4, gt=0)
     seed: int = Field(0, ge=0)

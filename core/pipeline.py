@@ -118,6 +118,13 @@ class Experiment:
             np.array([1.0, 1.0 / config.sigma_ac_over_al**2]), len(self.catalog), self.splines.n_coefficients,
             fit_attitude=not config.fix_attitude)
         self.timings["partials"] = time.perf_counter() - tick
+        # Primaries determine the attitude; the others are solved afterwards with the attitude fixed.
+        n = len(self.catalog)
+        self.primary_sources = None
+        if n > config.primary_sources and not config.fix_attitude:
+            chosen = np.random.default_rng(config.seed + 2).choice(n, config.primary_sources, replace=False)
+            self.primary_sources = np.zeros(n, dtype=bool)
+            self.primary_sources[chosen] = True
 
     def observe(self, progress=_noop):
         """Field angles of every transit with the generating model at the true parameters."""
@@ -125,9 +132,22 @@ class Experiment:
                                progress=lambda f: progress("observations", f))[0]
 
     def solve_linear(self, residual_uas, progress=_noop):
+        """Primaries (sources and attitude) by PCG or SI, then secondaries one 5x5 solve each, attitude fixed."""
         solve = solve_pcg if self.config.solver == "pcg" else solve_simple_iteration
-        return solve(self.system, residual_uas, self.config.max_iterations, self.config.tolerance_uas,
-                     progress=lambda f: progress("solve", f))
+        primary = self.primary_sources
+        if primary is None:
+            return solve(self.system, residual_uas, self.config.max_iterations, self.config.tolerance_uas,
+                         progress=lambda f: progress("solve", f))
+        on_primary = primary[self.system.source_index]
+        solution = solve(self.system.subset(on_primary), residual_uas[on_primary], self.config.max_iterations,
+                         self.config.tolerance_uas, progress=lambda f: progress("solve", f))
+        secondary = self.system.subset(~on_primary)
+        fixed = secondary.subset(np.ones(len(secondary.source_index), dtype=bool), fit_attitude=False)
+        second = solve_simple_iteration(
+            fixed, residual_uas[~on_primary] - secondary.apply_attitude(solution.attitude_uas), 1)
+        solution.source_uas = np.where(primary[:, None], solution.source_uas, second.source_uas)
+        solution.solvable = np.where(primary, solution.solvable, second.solvable)
+        return solution
 
     def run_linear(self, progress=_noop):
         """Errors (N, 5) of the linear-mismatch mode: solve J x = (full - truncated prediction at truth)."""

@@ -147,3 +147,19 @@ def test_fictitious_deflector_errors_and_attitude_strips(tmp_path):
     # attitude fitting passes residuals to the other field of view, 106.5 deg from the pole (dec ~ -16.5 deg)
     assert np.median(indirect[strip]) > 1.2 * np.median(indirect[between])
     assert np.median(indirect[pole]) > 3 * np.median(indirect[between])
+
+
+def test_secondary_sources_match_a_solution_with_all_primaries(tmp_path):
+    common = dict(sources=1500, missing=["jupiter"], tolerance_uas=1e-6, max_iterations=400, **SHORT)
+    everyone = run_pipeline(RunConfig(**common), tmp_path / "all")
+    split = run_pipeline(RunConfig(primary_sources=1000, **common), tmp_path / "split")
+    assert split["n_sources"] == everyone["n_sources"] == 1500
+    # fewer primaries change the attitude solution slightly: the positions of the secondaries and the
+    # statistics stay the same to within the attitude-noise level
+    a = Table.read(tmp_path / "all" / "errors.fits")
+    b = Table.read(tmp_path / "split" / "errors.fits")
+    for name in ("d_ra_cosdec_uas", "d_dec_uas"):
+        diff = np.abs(np.asarray(a[name]) - np.asarray(b[name]))
+        assert np.median(diff) < 0.05 * np.median(np.abs(np.asarray(a[name])))
+    np.testing.assert_allclose(split["E_percent"][1:], everyone["E_percent"][1:], atol=3.0)
+    assert split["max_abs_error"] == pytest.approx(everyone["max_abs_error"], rel=0.05)
