@@ -101,7 +101,8 @@ class Experiment:
         transits = find_transits(self.law, self.catalog.unit_vectors(), self.start_jd, self.end_jd,
                                  progress=lambda f: progress("transits", f))
         self.generating = generating_model(config, self.eph)
-        self.fitting = fitting_model(config, self.eph)
+        self.fitting = fitting_model(config, self.eph)  # may be replaced to refit the same data
+        self.generated = None  # field angles with the generating model, once computed
         hidden = occulted_transits(self.truth, transits, self.generating, self.observer)
         self.transits = _subset(transits, ~hidden) if hidden.any() else transits
         self.n_occulted = int(hidden.sum())
@@ -150,10 +151,20 @@ class Experiment:
         return solution
 
     def run_linear(self, progress=_noop):
-        """Errors (N, 5) of the linear-mismatch mode: solve J x = (full - truncated prediction at truth)."""
+        """Errors (N, 5) of the linear-mismatch mode: solve J x = (full - truncated prediction at truth).
+
+        The generating model's field angles are kept, so assigning another `fitting` model and calling this
+        again refits the same observations at the cost of the fitting model alone.
+        """
         tick = time.perf_counter()
-        generated, fitted = field_angles_of(self.truth, self.transits, [self.generating, self.fitting], self.law,
-                                            self.observer, progress=lambda f: progress("observations", f))
+        report = lambda f: progress("observations", f)  # noqa: E731
+        if self.generated is None:  # one pass for both models; later refits reuse the generated data
+            self.generated, fitted = field_angles_of(self.truth, self.transits, [self.generating, self.fitting],
+                                                     self.law, self.observer, progress=report)
+        else:
+            fitted = field_angles_of(self.truth, self.transits, [self.fitting], self.law, self.observer,
+                                     progress=report)[0]
+        generated = self.generated
         self.timings["observations"] = time.perf_counter() - tick
         tick = time.perf_counter()
         solution = self.solve_linear(_residual_uas(generated, fitted), progress)
