@@ -38,7 +38,7 @@ def main():
     effects = [e for e in args.effects.split(",") if e]
     start = time.perf_counter()
     experiment = Experiment(RunConfig(sources=args.sources, catalog=args.catalog, missing=effects[:1]))
-    print(f"{args.sources} sources ({args.catalog}), {len(experiment.transits)} observations, "
+    print(f"{args.sources} sources ({args.catalog}), {len(experiment.all_transits)} observations, "
           f"knots {experiment.knot_seconds:.0f} s; set-up {time.perf_counter() - start:.1f} s")
     print(f"{'missing':<24} {'E%(0.1)':>7} {'E%(1)':>7} {'E%(3)':>7} {'E%(10)':>7} {'E%(25)':>7} {'E%(50)':>7} "
           f"{'max [uas]':>10} {'zp [uas]':>10} {'[s]':>7}")

@@ -157,6 +157,56 @@ def _run_solve(args):
         print(f"{name:<16}{summary['median']:>11.4f}{summary['std']:>11.4f}{summary['max_abs']:>11.4f}")
 
 
+def _run_analytic(args):
+    from pydantic import ValidationError
+
+    from core.analytic import AnalyticConfig, run_analytic
+    from core.compare import summary_lines
+    from core.config import ExtraDeflector, describe_errors
+
+    if args.missing is not None and args.extra_deflector:
+        raise ValueError("--missing: give either --missing BODY or --extra-deflector SPEC, not both")
+    fields = {"sources": args.sources, "catalog": args.catalog, "scan_angles": args.scan_angles,
+              "infinite": args.infinite, "retarded_time": args.retarded_time, "nodes_per_day": args.nodes_per_day,
+              "start": args.start, "end": args.end, "keep_parallax_zero_point": args.keep_parallax_zero_point,
+              "seed": args.seed}
+    if args.extra_deflector:
+        try:
+            fields["extra_deflectors"] = [ExtraDeflector.from_spec(args.extra_deflector)]
+        except ValueError as exc:
+            raise ValueError(f"--extra-deflector: {exc}") from None
+        fields["missing"] = []
+    elif args.missing is not None:
+        fields["missing"] = [args.missing]
+    try:
+        config = AnalyticConfig(**{k: v for k, v in fields.items() if v is not None})
+    except ValidationError as exc:
+        raise ValueError("--" + describe_errors(exc).replace("_", "-", 1)) from None
+    if config.sources > args.max_sources:
+        raise ValueError(f"--sources must be within 1..{args.max_sources}, got {config.sources}")
+    doc = run_analytic(config, args.out, progress=_progress_bar())
+    if args.json:
+        return _print_json(doc)
+    print(f"run folder: {args.out}")
+    print("\n".join(summary_lines(doc)))
+
+
+def _run_compare(args):
+    from core.compare import compare_runs, format_comparison, load_run
+
+    if args.top < 1:
+        raise ValueError(f"--top must be at least 1, got {args.top}")
+    for option, folder in (("RUN_A", args.run_a), ("RUN_B", args.run_b)):
+        try:
+            load_run(folder)
+        except ValueError as exc:
+            raise ValueError(f"{option}: {exc}") from None
+    doc = compare_runs(args.run_a, args.run_b, args.top)
+    if args.json:
+        return _print_json(doc)
+    print("\n".join(format_comparison(doc)))
+
+
 def build_parser():
     """The argument parser with every command; returns (parser, subparsers) for extension."""
     parser = _Parser(prog="gaiarel", description="Gaia relativity model and catalogue-error experiments")
@@ -202,6 +252,37 @@ def build_parser():
     p.add_argument("--out", default="gaiarel-run", help="run folder (default ./gaiarel-run)")
     p.add_argument("--json", action="store_true", help="print stats.json")
     p.set_defaults(run=_run_solve)
+
+    p = sub.add_parser("analytic", help="the simplified analytic error model of one missing deflector (no attitude)")
+    p.add_argument("--sources", type=int, default=None, help="number of sources (default 100000)")
+    p.add_argument("--catalog", default=None, help="gaia-bright (default), uniform, or a CSV/FITS/VOTable path")
+    p.add_argument("--missing", default=None, type=str.lower,
+                   help=f"the body left out of the fitting model, one of {','.join(const.DEFAULT_BODIES)} (default jupiter)")
+    p.add_argument("--extra-deflector", default=None, metavar="SPEC",
+                   help="instead of --missing: mass_mjup=..,x_au=..,y_au=..,z_au=..[,vx_kms=..], in truth only")
+    p.add_argument("--scan-angles", choices=("law", "random"), default=None,
+                   help="scan angles from the scanning law (default) or uniform random ones at the same times")
+    p.add_argument("--infinite", action="store_true", default=None,
+                   help="the N -> infinity linear-regression limit (parallax not fitted)")
+    p.add_argument("--no-retarded", dest="retarded_time", action="store_false", default=None,
+                   help="body positions at the observation time instead of the retarded time")
+    p.add_argument("--nodes-per-day", type=float, default=None, help="time grid of --infinite (default 4)")
+    p.add_argument("--start", default=None, help="start, ISO TDB (default 2014-01-01T00:00)")
+    p.add_argument("--end", default=None, help="end, ISO TDB (default 2019-01-01T00:00)")
+    p.add_argument("--keep-parallax-zero-point", action="store_true", default=None,
+                   help="compute the statistics without removing the global parallax zero-point")
+    p.add_argument("--seed", type=int, default=None, help="catalogue subset and random scan angles (default 0)")
+    p.add_argument("--max-sources", type=int, default=5_000_000, help=argparse.SUPPRESS)
+    p.add_argument("--out", default="gaiarel-analytic", help="run folder (default ./gaiarel-analytic)")
+    p.add_argument("--json", action="store_true", help="print stats.json")
+    p.set_defaults(run=_run_analytic)
+
+    p = sub.add_parser("compare", help="two run folders side by side (statistics and the most affected sources)")
+    p.add_argument("run_a", metavar="RUN_A", help="run folder A (stats.json, errors.fits)")
+    p.add_argument("run_b", metavar="RUN_B", help="run folder B")
+    p.add_argument("--top", type=int, default=10, help="number of most affected sources listed (default 10)")
+    p.add_argument("--json", action="store_true", help="print the comparison document")
+    p.set_defaults(run=_run_compare)
     return parser, sub
 
 

@@ -29,13 +29,15 @@ from core.time import iso_to_jd
 from core.transits import find_transits
 
 # The stages reported to progress(stage, fraction), in order.
-STAGES = ("catalogue", "transits", "partials", "observations", "solve", "statistics", "write")
+STAGES = ("catalogue", "transits", "partials", "observations", "solve", "secondaries", "statistics", "write")
 # Target number of AL observations per attitude knot interval (agis.md: 50-150), and the allowed knot range.
 OBSERVATIONS_PER_KNOT = 100
 KNOT_SECONDS_RANGE = (10.0, 86_400.0)
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
 ITERATIVE_START_SIGMA_UAS = 1000.0
 ITERATIVE_MAX_OUTER = 10
+# Secondary sources are solved in batches of this many (bounds memory at ~1 GB per 1e5 sources).
+SECONDARY_BATCH_SOURCES = 100_000
 
 
 def _noop(stage, fraction):
@@ -104,28 +106,56 @@ class Experiment:
         self.fitting = fitting_model(config, self.eph)  # may be replaced to refit the same data
         self.generated = None  # field angles with the generating model, once computed
         hidden = occulted_transits(self.truth, transits, self.generating, self.observer)
-        self.transits = _subset(transits, ~hidden) if hidden.any() else transits
+        self.all_transits = _subset(transits, ~hidden) if hidden.any() else transits
         self.n_occulted = int(hidden.sum())
-        self.timings["transits"] = time.perf_counter() - tick
-        tick = time.perf_counter()
-        progress("partials", 0.0)
-        partials = design_partials(self.truth, self.transits, self.law, self.observer)
-        duration_s = (self.end_jd - self.start_jd) * const.SECONDS_PER_DAY
-        self.knot_seconds = config.knot_seconds or automatic_knot_seconds(len(self.transits), duration_s)
-        self.splines = AttitudeSplines(self.start_jd, self.end_jd, self.knot_seconds)
-        first, weights = self.splines.basis(self.transits.t_jd)
-        self.system = LinearSystem(
-            self.transits.source_index, partials.source, first, weights, partials.attitude_axes,
-            np.array([1.0, 1.0 / config.sigma_ac_over_al**2]), len(self.catalog), self.splines.n_coefficients,
-            fit_attitude=not config.fix_attitude)
-        self.timings["partials"] = time.perf_counter() - tick
-        # Primaries determine the attitude; the others are solved afterwards with the attitude fixed.
+        # Primaries determine the attitude (linear mode); the others are solved afterwards with it fixed.
         n = len(self.catalog)
         self.primary_sources = None
-        if n > config.primary_sources and not config.fix_attitude:
+        if config.mode == "linear" and n > config.primary_sources and not config.fix_attitude:
             chosen = np.random.default_rng(config.seed + 2).choice(n, config.primary_sources, replace=False)
             self.primary_sources = np.zeros(n, dtype=bool)
             self.primary_sources[chosen] = True
+            self.transits = _subset(self.all_transits, self.primary_sources[self.all_transits.source_index])
+        else:
+            self.transits = self.all_transits
+        self.timings["transits"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        progress("partials", 0.0)
+        duration_s = (self.end_jd - self.start_jd) * const.SECONDS_PER_DAY
+        self.knot_seconds = config.knot_seconds or automatic_knot_seconds(len(self.transits), duration_s)
+        self.splines = AttitudeSplines(self.start_jd, self.end_jd, self.knot_seconds)
+        self.system = self.linear_system(self.transits, fit_attitude=not config.fix_attitude)
+        self.timings["partials"] = time.perf_counter() - tick
+
+    def linear_system(self, transits, fit_attitude):
+        """The design equations of these transits at the true parameters (all sources as unknowns)."""
+        partials = design_partials(self.truth, transits, self.law, self.observer)
+        first, weights = self.splines.basis(transits.t_jd)
+        return LinearSystem(transits.source_index, partials.source, first, weights, partials.attitude_axes,
+                            np.array([1.0, 1.0 / self.config.sigma_ac_over_al**2]), len(self.catalog),
+                            self.splines.n_coefficients, fit_attitude=fit_attitude)
+
+    def solve_secondaries(self, solution, progress=_noop):
+        """Secondary sources in batches, each one 5x5 solve with the attitude of the primary solution.
+
+        Batches of SECONDARY_BATCH_SOURCES keep the memory of their observations and partials bounded.
+        """
+        secondary = np.flatnonzero(~self.primary_sources)
+        in_batch = np.zeros(len(self.catalog), dtype=bool)
+        for lo in range(0, secondary.size, SECONDARY_BATCH_SOURCES):
+            in_batch[:] = False
+            in_batch[secondary[lo:lo + SECONDARY_BATCH_SOURCES]] = True
+            transits = _subset(self.all_transits, in_batch[self.all_transits.source_index])
+            generated, fitted = field_angles_of(self.truth, transits, [self.generating, self.fitting], self.law,
+                                                self.observer)
+            system = self.linear_system(transits, fit_attitude=True)
+            residual = _residual_uas(generated, fitted) - system.apply_attitude(solution.attitude_uas)
+            system.fit_attitude = False
+            batch = solve_simple_iteration(system, residual, 1)
+            solution.source_uas[in_batch] = batch.source_uas[in_batch]
+            solution.solvable[in_batch] = batch.solvable[in_batch]
+            progress("secondaries", min((lo + SECONDARY_BATCH_SOURCES) / secondary.size, 1.0))
+        return solution
 
     def observe(self, progress=_noop):
         """Field angles of every transit with the generating model at the true parameters."""
@@ -133,22 +163,10 @@ class Experiment:
                                progress=lambda f: progress("observations", f))[0]
 
     def solve_linear(self, residual_uas, progress=_noop):
-        """Primaries (sources and attitude) by PCG or SI, then secondaries one 5x5 solve each, attitude fixed."""
+        """PCG or simple iteration on the primaries' system."""
         solve = solve_pcg if self.config.solver == "pcg" else solve_simple_iteration
-        primary = self.primary_sources
-        if primary is None:
-            return solve(self.system, residual_uas, self.config.max_iterations, self.config.tolerance_uas,
-                         progress=lambda f: progress("solve", f))
-        on_primary = primary[self.system.source_index]
-        solution = solve(self.system.subset(on_primary), residual_uas[on_primary], self.config.max_iterations,
-                         self.config.tolerance_uas, progress=lambda f: progress("solve", f))
-        secondary = self.system.subset(~on_primary)
-        fixed = secondary.subset(np.ones(len(secondary.source_index), dtype=bool), fit_attitude=False)
-        second = solve_simple_iteration(
-            fixed, residual_uas[~on_primary] - secondary.apply_attitude(solution.attitude_uas), 1)
-        solution.source_uas = np.where(primary[:, None], solution.source_uas, second.source_uas)
-        solution.solvable = np.where(primary, solution.solvable, second.solvable)
-        return solution
+        return solve(self.system, residual_uas, self.config.max_iterations, self.config.tolerance_uas,
+                     progress=lambda f: progress("solve", f))
 
     def run_linear(self, progress=_noop):
         """Errors (N, 5) of the linear-mismatch mode: solve J x = (full - truncated prediction at truth).
@@ -169,6 +187,10 @@ class Experiment:
         tick = time.perf_counter()
         solution = self.solve_linear(_residual_uas(generated, fitted), progress)
         self.timings["solve"] = time.perf_counter() - tick
+        if self.primary_sources is not None:
+            tick = time.perf_counter()
+            solution = self.solve_secondaries(solution, progress)
+            self.timings["secondaries"] = time.perf_counter() - tick
         return solution.source_uas, solution
 
     def run_iterative(self, progress=_noop):
@@ -271,10 +293,12 @@ def run_pipeline(config: RunConfig, run_dir, progress=None):
     else:
         errors, solution = experiment.run_iterative(progress)
     progress("statistics", 0.0)
-    n_obs = np.bincount(experiment.transits.source_index, minlength=len(experiment.catalog))
+    n_obs = np.bincount(experiment.all_transits.source_index, minlength=len(experiment.catalog))
     extra = {
         "config": config.model_dump(mode="json"),
-        "n_observations": int(len(experiment.transits)),
+        "n_observations": int(len(experiment.all_transits)),
+        "n_primary_sources": int(len(experiment.catalog) if experiment.primary_sources is None
+                                 else experiment.primary_sources.sum()),
         "convergence": solution.convergence,
         "knot_seconds": experiment.knot_seconds,
         "n_occulted_transits": experiment.n_occulted,

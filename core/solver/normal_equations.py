@@ -97,13 +97,6 @@ class LinearSystem:
     n_coefficients: int
     fit_attitude: bool = True
 
-    def subset(self, observations, fit_attitude=None):
-        """The system of the selected observations (boolean mask), same unknowns."""
-        return LinearSystem(
-            self.source_index[observations], self.source_partials[observations], self.spline_first[observations],
-            self.spline_weights[observations], self.attitude_axes[observations], self.row_weights, self.n_sources,
-            self.n_coefficients, self.fit_attitude if fit_attitude is None else fit_attitude)
-
     def apply(self, x_src, x_att):
         """J x = B x_s + A x_a, (M, 2); the attitude part only when it is fitted."""
         return _apply(self.source_index, self.source_partials, self.spline_first, self.spline_weights,
