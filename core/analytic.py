@@ -15,6 +15,10 @@ of times: Delta_l = (2 m_B / T) I, Delta_mu = (24 m_B / T^3) J.
 Errors are (N, 5) arrays in the column order of core.stats.PARAMETERS, uas and uas/yr. Without attitude
 there is no frame to remove: `run_analytic` writes the run folder with remove_frame=False. Parallax is not
 fitted in the infinite limit (its column is 0); the finite fits may leave it out too (`fit_parallax=False`).
+Body positions are taken at the retarded time unless `retarded_time=False`; transits whose ray passes behind
+the deflector's disc are dropped, as in the solve. The infinite limit averages over *all* times, including
+those at which the scanning law never looks at a source (within 45 deg of the Sun): use the finite fits for
+the Sun. Times are TDB JDs (TCB - TDB rate differences are irrelevant here).
 """
 
 import time
@@ -23,11 +27,11 @@ from typing import Literal
 
 import numpy as np
 from numba import njit, prange
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from core import constants as const
 from core.catalog import load_catalog
-from core.config import ExtraDeflector, _canonical_iso, _format_iso
+from core.config import ExtraDeflector, ObservingPeriod
 from core.ephemeris import default_ephemeris
 from core.grem import RelativityModel, coordinate_direction, normal_triad, solar_system_deflector, tangent_vectors
 from core.grem.source import time_since_epoch_yr
@@ -47,8 +51,6 @@ NODES_PER_DAY = 4.0
 MAX_CONDITION = 1e12
 FITTED_WITHOUT_PARALLAX = (0, 1, 3, 4)
 SCAN_ANGLE_SOURCES = ("law", "random")
-
-_SECONDS_PER_JULIAN_YEAR = const.DAYS_PER_JULIAN_YEAR * const.SECONDS_PER_DAY
 
 
 def _noop(stage, fraction):
@@ -124,7 +126,8 @@ def solve_normal_equations(normal, rhs, n_obs, fit_parallax=True):
     a = normal[:, fitted[:, None], fitted]
     b = rhs[:, fitted]
     solvable = n_obs >= fitted.size
-    solvable[solvable] = np.linalg.cond(a[solvable]) < MAX_CONDITION
+    if solvable.any():
+        solvable[solvable] = np.linalg.cond(a[solvable]) < MAX_CONDITION
     a[~solvable] = np.eye(fitted.size)
     b[~solvable] = 0.0
     errors = np.zeros_like(rhs)
@@ -138,8 +141,7 @@ def analytic_errors(params, source_index, t_jd, theta_rad, deflector, observer, 
     """Least-squares errors of every source from its AL observations (source index, TDB JD, scan angle rad).
 
     `quadrupole` adds the deflector's J2 to O (a giant planet left out of the solve takes its J2 with it: ~1 %
-    of the monopole one radius off the limb).
-    Observations are processed in blocks of CHUNK_SIZE in source order, and the per-source normal
+    of the monopole a few radii off the limb). Observations are processed in blocks of CHUNK_SIZE in source order, and the per-source normal
     equations summed with np.add.reduceat; the solves are batched. Returns an AnalyticSolution.
     """
     model = single_deflector_model(deflector, retarded_time, quadrupole)
@@ -265,7 +267,7 @@ def infinite_limit_errors(ra_rad, dec_rad, deflector, observer, t_start_jd, t_en
     return errors
 
 
-class AnalyticConfig(BaseModel):
+class AnalyticConfig(ObservingPeriod):
     """Everything needed to (re)run one analytic-model experiment; defaults are the CLI's."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -281,23 +283,8 @@ class AnalyticConfig(BaseModel):
     infinite: bool = Field(False, description="the N -> infinity limit (parallax not fitted)")
     retarded_time: bool = True
     nodes_per_day: float = Field(NODES_PER_DAY, gt=0, le=1000, description="grid of the infinite limit")
-    start: str = Field("2014-01-01T00:00", validate_default=True)
-    end: str = Field("2019-01-01T00:00", validate_default=True)
     keep_parallax_zero_point: bool = False
     seed: int = Field(0, ge=0)
-
-    @field_validator("start")
-    @classmethod
-    def _check_start(cls, value: str) -> str:
-        return _format_iso(_canonical_iso(value, "start"))
-
-    @field_validator("end")
-    @classmethod
-    def _check_end(cls, value: str, info: ValidationInfo) -> str:
-        stamp = _canonical_iso(value, "end")
-        if "start" in info.data and stamp <= _canonical_iso(info.data["start"], "start"):
-            raise ValueError(f"end must be after start ({info.data['start']}), got {value!r}")
-        return _format_iso(stamp)
 
     @model_validator(mode="after")
     def _one_deflector(self):

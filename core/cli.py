@@ -181,7 +181,8 @@ def _run_analytic(args):
     try:
         config = AnalyticConfig(**{k: v for k, v in fields.items() if v is not None})
     except ValidationError as exc:
-        raise ValueError("--" + describe_errors(exc).replace("_", "-", 1)) from None
+        field, _, message = describe_errors(exc).partition(":")
+        raise ValueError(f"--{field.replace('_', '-')}:{message}") from None
     if config.sources > args.max_sources:
         raise ValueError(f"--sources must be within 1..{args.max_sources}, got {config.sources}")
     doc = run_analytic(config, args.out, progress=_progress_bar())
@@ -256,8 +257,8 @@ def build_parser():
     p = sub.add_parser("analytic", help="the simplified analytic error model of one missing deflector (no attitude)")
     p.add_argument("--sources", type=int, default=None, help="number of sources (default 100000)")
     p.add_argument("--catalog", default=None, help="gaia-bright (default), uniform, or a CSV/FITS/VOTable path")
-    p.add_argument("--missing", default=None, type=str.lower,
-                   help=f"the body left out of the fitting model, one of {','.join(const.DEFAULT_BODIES)} (default jupiter)")
+    p.add_argument("--missing", default=None, type=str.lower, choices=const.DEFAULT_BODIES, metavar="BODY",
+                   help=f"the body left out of the fitting model: {','.join(const.DEFAULT_BODIES)} (default jupiter)")
     p.add_argument("--extra-deflector", default=None, metavar="SPEC",
                    help="instead of --missing: mass_mjup=..,x_au=..,y_au=..,z_au=..[,vx_kms=..], in truth only")
     p.add_argument("--scan-angles", choices=("law", "random"), default=None,

@@ -23,7 +23,7 @@ EPHEMERIS_START = datetime(1899, 7, 29)
 EPHEMERIS_END = datetime(2053, 10, 9)
 
 
-def _canonical_iso(value: str, field: str) -> datetime:
+def canonical_iso(value: str, field: str) -> datetime:
     try:
         stamp = datetime.fromisoformat(str(value).strip())
     except ValueError:
@@ -38,7 +38,7 @@ def _canonical_iso(value: str, field: str) -> datetime:
     return stamp
 
 
-def _format_iso(stamp: datetime) -> str:
+def format_iso(stamp: datetime) -> str:
     return stamp.isoformat(timespec="minutes" if stamp.second == stamp.microsecond == 0 else "auto")
 
 
@@ -82,7 +82,27 @@ class ExtraDeflector(BaseModel):
         return self.model_dump(mode="json")
 
 
-class RunConfig(BaseModel):
+class ObservingPeriod(BaseModel):
+    """Start and end of the observations, ISO TDB calendar dates inside the DE421 span, end after start."""
+
+    start: str = Field("2014-01-01T00:00", validate_default=True, description="start of the observations, ISO (TDB)")
+    end: str = Field("2019-01-01T00:00", validate_default=True, description="end of the observations, ISO (TDB), after start")
+
+    @field_validator("start")
+    @classmethod
+    def _check_start(cls, value: str) -> str:
+        return format_iso(canonical_iso(value, "start"))
+
+    @field_validator("end")
+    @classmethod
+    def _check_end(cls, value: str, info: ValidationInfo) -> str:
+        stamp = canonical_iso(value, "end")
+        if "start" in info.data and stamp <= datetime.fromisoformat(info.data["start"]):
+            raise ValueError(f"end must be after start ({info.data['start']}), got {value!r}")
+        return format_iso(stamp)
+
+
+class RunConfig(ObservingPeriod):
     """Everything needed to (re)run one catalogue-error experiment; defaults are the CLI's."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -126,18 +146,6 @@ class RunConfig(BaseModel):
             raise ValueError(f"each effect may be given once; repeated: {', '.join(duplicates)}")
         return value
 
-    @field_validator("start")
-    @classmethod
-    def _check_start(cls, value: str) -> str:
-        return _format_iso(_canonical_iso(value, "start"))
-
-    @field_validator("end")
-    @classmethod
-    def _check_end(cls, value: str, info: ValidationInfo) -> str:
-        stamp = _canonical_iso(value, "end")
-        if "start" in info.data and stamp <= datetime.fromisoformat(info.data["start"]):
-            raise ValueError(f"end must be after start ({info.data['start']}), got {value!r}")
-        return _format_iso(stamp)
 
 
 def describe_errors(exc: ValidationError) -> str:
