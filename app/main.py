@@ -10,6 +10,7 @@ from app import __version__
 from app.api.middleware import BodySizeLimit
 from app.api.problems import install_problem_handlers
 from app.api.routes import api_router
+from app.dashboard.server import mount_dashboard
 from app.jobs.store import RunStore
 from app.jobs.workers import RESTART_REASON, JobManager
 from app.services.runs import RunService
@@ -44,6 +45,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.run_service = service
     install_problem_handlers(app)
     app.include_router(api_router)
+    mount_dashboard(app)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST", "DELETE"],

@@ -1,0 +1,81 @@
+"""Collect: the dashboard's documents, fetched from the service's own REST API in process.
+
+`ApiClient` sends real HTTP requests through the FastAPI app over an in-process ASGI transport, so the
+dashboard sees exactly what any API client sees (validation as 422 problem details, auth, paging) without a
+socket and without blocking the event loop the Panel sessions share with the API.
+"""
+
+import httpx
+
+# The base URL of in-process requests (never resolved: the ASGI transport calls the app directly).
+IN_PROCESS_URL = "http://gaiarel.internal"
+RUNS_PAGE_LIMIT = 1000
+
+
+class ApiError(Exception):
+    """A non-2xx answer: its status and RFC 9457 problem document (or a minimal one)."""
+
+    def __init__(self, status: int, problem: dict):
+        self.status, self.problem = status, problem
+        super().__init__(problem_message(problem))
+
+
+def problem_message(problem: dict) -> str:
+    """One line per invalid field ('sources: Input should be greater than 0'), else the problem's detail."""
+    lines = []
+    for error in problem.get("errors") or ():
+        field = ".".join(str(part) for part in error.get("loc", ())[1:]) or "input"
+        lines.append(f"{field}: {error.get('msg', '')}")
+    return "\n".join(lines) or str(problem.get("detail") or problem.get("title") or "request failed")
+
+
+class ApiClient:
+    """Async access to /api of one FastAPI app, in process."""
+
+    def __init__(self, app, timeout_s: float = 120.0):
+        self._transport = httpx.ASGITransport(app=app)
+        self._timeout_s = timeout_s
+
+    async def _request(self, method: str, path: str, **kwargs):
+        async with httpx.AsyncClient(transport=self._transport, base_url=IN_PROCESS_URL,
+                                     timeout=self._timeout_s) as client:
+            response = await client.request(method, f"/api{path}", **kwargs)
+        if response.is_success:
+            return response.json()
+        try:
+            problem = response.json()
+        except ValueError:
+            problem = {"status": response.status_code, "detail": response.text[:500]}
+        raise ApiError(response.status_code, problem if isinstance(problem, dict) else {"detail": str(problem)})
+
+    async def track(self, **query) -> dict:
+        """GET /api/track: the `gaiarel track --json` document."""
+        return await self._request("GET", "/track", params=query)
+
+    async def encounter(self, **query) -> dict:
+        """GET /api/encounter: the `gaiarel encounter --json` document."""
+        return await self._request("GET", "/encounter", params=query)
+
+    async def runs(self) -> list[dict]:
+        """GET /api/runs: every run (newest first), precomputed ones included."""
+        return (await self._request("GET", "/runs", params={"limit": RUNS_PAGE_LIMIT}))["data"]
+
+    async def submit(self, body: dict, token: str = "") -> dict:
+        """POST /api/runs: {"id", "status": "queued"}; ApiError (422 naming the field) when invalid."""
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return await self._request("POST", "/runs", json=body, headers=headers)
+
+    async def stats(self, run_id: str) -> dict:
+        """GET /api/runs/{id}/stats: the run's stats.json."""
+        return await self._request("GET", f"/runs/{run_id}/stats")
+
+    async def sky_map(self, run_id: str, parameter: str) -> dict:
+        """GET /api/runs/{id}/maps/{parameter}: {"nside", "ordering": "RING", "values": [... null ...]}."""
+        return await self._request("GET", f"/runs/{run_id}/maps/{parameter}", params={"format": "json"})
+
+
+def download_links(run_id: str, parameters) -> list[tuple[str, str]]:
+    """(label, URL) of a done run's stats.json and its FITS maps (the REST endpoints)."""
+    links = [("stats.json", f"/api/runs/{run_id}/stats")]
+    links += [(f"{name}.fits", f"/api/runs/{run_id}/maps/{name}?format=fits") for name in parameters]
+    return links
