@@ -122,47 +122,54 @@ def _progress_bar():
     return show
 
 
-def _run_solve(args):
+def _validated_config(model, fields, max_sources):
+    """A config model from CLI fields (None = default); errors name the option and its valid range."""
     from pydantic import ValidationError
 
-    from core.config import ExtraDeflector, RunConfig, describe_errors
+    from core.config import describe_errors
+
+    try:
+        config = model(**{k: v for k, v in fields.items() if v is not None})
+    except ValidationError as exc:
+        field, _, message = describe_errors(exc).partition(":")
+        raise ValueError(f"--{field.replace('_', '-')}:{message}") from None
+    if config.sources > max_sources:
+        raise ValueError(f"--sources must be within 1..{max_sources}, got {config.sources}")
+    return config
+
+
+def _extra_deflectors(specs):
+    from core.config import ExtraDeflector
+
+    try:
+        return [ExtraDeflector.from_spec(s) for s in specs]
+    except ValueError as exc:
+        raise ValueError(f"--extra-deflector: {exc}") from None
+
+
+def _report_run(args, doc):
+    from core.compare import summary_lines
+
+    if args.json:
+        return _print_json(doc)
+    print(f"run folder: {args.out}")
+    print("\n".join(summary_lines(doc)))
+
+
+def _run_solve(args):
+    from core.config import RunConfig
     from core.pipeline import run_pipeline
 
     fields = {"sources": args.sources, "catalog": args.catalog, "missing": args.missing, "start": args.start,
               "end": args.end, "mode": args.mode, "solver": args.solver, "fix_attitude": args.fix_attitude,
               "keep_parallax_zero_point": args.keep_parallax_zero_point, "knot_seconds": args.knot_seconds,
-              "seed": args.seed}
-    try:
-        fields["extra_deflectors"] = [ExtraDeflector.from_spec(s) for s in args.extra_deflector]
-    except ValueError as exc:
-        raise ValueError(f"--extra-deflector: {exc}") from None
-    try:
-        config = RunConfig(**{k: v for k, v in fields.items() if v is not None})
-    except ValidationError as exc:
-        raise ValueError("--" + describe_errors(exc).replace("_", "-", 1)) from None
-    if config.sources > args.max_sources:
-        raise ValueError(f"--sources must be within 1..{args.max_sources}, got {config.sources}")
-    doc = run_pipeline(config, args.out, progress=_progress_bar())
-    if args.json:
-        return _print_json(doc)
-    print(f"run folder: {args.out}")
-    print(f"sources {doc['n_sources']}, observations {doc['n_observations']}, missing: {', '.join(config.missing) or 'none'}")
-    print(f"{'kappa [uas]':>12}{'E% (zero-point removed)':>26}{'E% raw':>10}")
-    for kappa, e, raw in zip(doc["kappa"], doc["E_percent"], doc["E_percent_raw"]):
-        print(f"{kappa:>12g}{e:>26.3f}{raw:>10.3f}")
-    print(f"max |error| {doc['max_abs_error']:.4f} uas (raw {doc['max_abs_error_raw']:.4f}); "
-          f"parallax zero-point {doc['parallax_zero_point_uas']:.4f} uas")
-    print(f"{'parameter':<16}{'median':>11}{'std':>11}{'max |.|':>11}")
-    for name, summary in doc["parameters"].items():
-        print(f"{name:<16}{summary['median']:>11.4f}{summary['std']:>11.4f}{summary['max_abs']:>11.4f}")
+              "seed": args.seed, "extra_deflectors": _extra_deflectors(args.extra_deflector)}
+    config = _validated_config(RunConfig, fields, args.max_sources)
+    _report_run(args, run_pipeline(config, args.out, progress=_progress_bar()))
 
 
 def _run_analytic(args):
-    from pydantic import ValidationError
-
     from core.analytic import AnalyticConfig, run_analytic
-    from core.compare import summary_lines
-    from core.config import ExtraDeflector, describe_errors
 
     if args.missing is not None and args.extra_deflector:
         raise ValueError("--missing: give either --missing BODY or --extra-deflector SPEC, not both")
@@ -171,25 +178,12 @@ def _run_analytic(args):
               "start": args.start, "end": args.end, "keep_parallax_zero_point": args.keep_parallax_zero_point,
               "seed": args.seed}
     if args.extra_deflector:
-        try:
-            fields["extra_deflectors"] = [ExtraDeflector.from_spec(args.extra_deflector)]
-        except ValueError as exc:
-            raise ValueError(f"--extra-deflector: {exc}") from None
+        fields["extra_deflectors"] = _extra_deflectors([args.extra_deflector])
         fields["missing"] = []
     elif args.missing is not None:
         fields["missing"] = [args.missing]
-    try:
-        config = AnalyticConfig(**{k: v for k, v in fields.items() if v is not None})
-    except ValidationError as exc:
-        field, _, message = describe_errors(exc).partition(":")
-        raise ValueError(f"--{field.replace('_', '-')}:{message}") from None
-    if config.sources > args.max_sources:
-        raise ValueError(f"--sources must be within 1..{args.max_sources}, got {config.sources}")
-    doc = run_analytic(config, args.out, progress=_progress_bar())
-    if args.json:
-        return _print_json(doc)
-    print(f"run folder: {args.out}")
-    print("\n".join(summary_lines(doc)))
+    config = _validated_config(AnalyticConfig, fields, args.max_sources)
+    _report_run(args, run_analytic(config, args.out, progress=_progress_bar()))
 
 
 def _run_compare(args):

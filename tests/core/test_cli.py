@@ -67,3 +67,29 @@ def test_bad_input_exits_2_with_one_line(args, option):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and option in lines[0]
     assert "Traceback" not in result.stderr
+
+
+def test_solve_json_writes_the_run_folder(tmp_path):
+    out = tmp_path / "run"
+    result = run("solve", "--sources", "300", "--catalog", "uniform", "--start", "2014-01-01T00:00",
+                 "--end", "2014-07-01T00:00", "--missing", "jupiter,saturn", "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert doc["n_sources"] == 300 and doc["config"]["missing"] == ["jupiter", "saturn"]
+    assert json.loads((out / "stats.json").read_text())["E_percent"] == doc["E_percent"]
+    assert (out / "errors.fits").exists() and len(list((out / "maps").glob("*.fits"))) == 5
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--sources", "0"], "--sources"),
+    (["--missing", "pluto"], "--missing"),
+    (["--start", "2015-01-01T00:00", "--end", "2014-01-01T00:00"], "--end"),
+    (["--end", "2070-01-01T00:00"], "--end"),
+    (["--extra-deflector", "mass=3"], "--extra-deflector"),
+    (["--mode", "fast"], "--mode"),
+])
+def test_solve_bad_options_exit_2(args, option):
+    result = run("solve", *args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0] and "Traceback" not in result.stderr
