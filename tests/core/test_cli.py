@@ -72,7 +72,7 @@ def test_bad_input_exits_2_with_one_line(args, option):
 def test_solve_json_writes_the_run_folder(tmp_path):
     out = tmp_path / "run"
     result = run("solve", "--sources", "300", "--catalog", "uniform", "--start", "2014-01-01T00:00",
-                 "--end", "2014-07-01T00:00", "--missing", "jupiter,saturn", "--out", str(out), "--json")
+                 "--end", "2015-01-01T00:00", "--missing", "jupiter,saturn", "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr
     doc = json.loads(result.stdout)
     assert doc["n_sources"] == 300 and doc["config"]["missing"] == ["jupiter", "saturn"]
