@@ -92,7 +92,8 @@ class ParameterStats(BaseModel):
 
 
 class Stats(BaseModel):
-    """The stats.json document of a finished run (see architecture.md); further keys are passed through."""
+    """The stats.json document of a finished run (docs/statistics.md, section Run folder); further keys are
+    passed through."""
 
     model_config = ConfigDict(extra="allow")
 

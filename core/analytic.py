@@ -1,4 +1,5 @@
-"""The simplified analytic error model (physics.md section 8): one deflector, no attitude, source by source.
+"""The simplified analytic error model (docs/statistics.md, section Analytic error model): one deflector, no
+attitude, source by source.
 
 For each source the error left by a deflector B missing from the fitting model is the least-squares fit of
 its AL deflection signal with the source's five-parameter model,
@@ -58,7 +59,7 @@ def _noop(stage, fraction):
 
 
 def single_deflector_model(deflector, retarded_time=True, quadrupole=False):
-    """GREM with `deflector` alone: its monopole, plus its J2 quadrupole if `quadrupole` (physics.md has none)."""
+    """GREM with `deflector` alone: its monopole, plus its J2 quadrupole if `quadrupole` (the documented model has none)."""
     return RelativityModel(deflectors=(deflector,), quadrupoles=quadrupole, retarded_time=retarded_time)
 
 

@@ -1,4 +1,4 @@
-"""Source catalogues (the truth of the catalogue-error experiments, physics.md section 7).
+"""Source catalogues (the truth of the catalogue-error experiments, docs/solver.md, section Truth catalogue).
 
 Positions are ICRS right ascension and declination in rad, parallaxes in mas, proper motions in mas/yr with
 mu_alpha* = mu_alpha cos delta. Three sources of catalogues:

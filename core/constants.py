@@ -32,7 +32,7 @@ DEFAULT_BODIES = (
 )
 GIANT_PLANETS = ("jupiter", "saturn", "uranus", "neptune")
 
-# System GM, km^3/s^2: JPL DE440 (Park et al. 2021, IPN PR 42-196, table 8).
+# System GM, km^3/s^2: JPL DE440 (Park et al. 2021, AJ 161, 105; docs/physics.md, section Constants).
 GM_KM3_S2 = {
     "sun": 132_712_440_041.279,
     "mercury": 22_031.869,
@@ -91,8 +91,9 @@ POLE_RA_DEC_DEG = {
     "neptune": (299.3337, 42.9504),
 }
 
-# Constants of the limb-deflection table as quoted in the study (GM in km^3/s^2 of the planet alone,
-# mean radius in km); kept apart so that `gaiarel limb` reproduces the paper's numbers exactly.
+# Constants of the limb-deflection table as commonly quoted (GM in km^3/s^2 of the planet alone, mean
+# radius in km); kept apart so that `gaiarel limb` reproduces the quoted numbers exactly (docs/physics.md,
+# section Limb deflection).
 LIMB_TABLE_GM_KM3_S2 = {
     "sun": 132_712.440e6,
     "jupiter": 126.687e6,

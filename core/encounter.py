@@ -1,10 +1,11 @@
-"""Single-source tracks, close encounters with a body, and the limb-deflection table (physics.md 3, 6).
+"""Single-source tracks, close encounters with a body, and the limb-deflection table (docs/physics.md, sections
+Limb deflection and Scenarios).
 
 `track` follows one source: its coordinate direction k(t) (black in plots) and light-ray direction n(t)
 (red) with the deflection of the chosen bodies (monopoles, plus J2 for giant planets), per-body angular
 distance psi and deflection. `encounter` first constructs the source whose direction at t_c sits at the
 offsets (eps_alpha*, eps_delta) from the body's retarded position, then tracks it. All outputs are JSON-ready
-with the keys of architecture.md; angles in deg, arcsec or mas as the key names say.
+with the keys listed in docs/service.md, section GREM tools; angles in deg, arcsec or mas as the key names say.
 """
 
 import numpy as np

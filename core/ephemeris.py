@@ -5,9 +5,12 @@
 
 Speed: a direct SPK evaluation costs ~1.7 s per body for 1e6 times here. `Ephemeris.state` therefore
 evaluates each body once on a uniform grid (step 0.25 d by default) and interpolates with cubic Hermite
-polynomials on positions and velocities. The interpolation error is below 1e-2 km in position and
-1e-8 km/s in velocity for every default body over the kernel span (see tests/core/test_ephemeris.py), far
-below the 1 km budget; `Ephemeris.state_exact` is the direct route.
+polynomials on positions and velocities. Measured against direct SPK evaluation at 20,000 random times in
+2014-2019 (tests/core/test_ephemeris.py, which asserts < 0.1 km and < 2e-5 km/s), the largest error per
+component is 0.069 km in position and 1e-5 km/s in velocity, both for Mercury (the Moon: 0.019 km, 3e-6 km/s;
+every other body below 1e-3 km and 1e-7 km/s); docs/physics.md, section Accuracy. Both models of an
+experiment use the same interpolated states, so the error cancels in the catalogue errors.
+`Ephemeris.state_exact` is the direct route.
 """
 
 import functools

@@ -1,6 +1,6 @@
 """The nominal scanning law (NSL), the two fields of view and the field angles.
 
-Heliotropic angles (scanning.md): the nominal Sun longitude lambda_s(t), the precession phase nu of the spin
+Heliotropic angles (docs/scanning.md): the nominal Sun longitude lambda_s(t), the precession phase nu of the spin
 axis z about the Sun (z stays at the solar aspect angle xi from it) and the spin phase Omega. With lambda as
 the independent variable
 
@@ -33,7 +33,8 @@ FOV_FOLLOWING = 1
 AC_HALF_WIDTH_RAD = 0.345 * DEG  # |zeta| limit of the astrometric field (0.69 deg total)
 BASIC_ANGLE_RAD = 106.5 * DEG
 
-# Nominal Sun (scanning.md), d = JD - 2451545.0: mean longitude, mean anomaly (rad, rad/day), eccentricity.
+# Nominal Sun (docs/scanning.md, section Nominal Sun), d = JD - 2451545.0: mean longitude, mean anomaly
+# (rad, rad/day), eccentricity.
 _SUN_L0_RAD = 280.4665 * DEG - 20.49122 * ARCSEC
 _SUN_L1_RAD_DAY = 0.98560903 * DEG
 _SUN_M0_RAD = 357.529 * DEG
@@ -50,7 +51,7 @@ _ODE_ATOL = 1e-16
 def precession_speed(k_rev_per_year, xi_rad):
     """Precession speed S (speed of z in units of the Sun's motion) for K revolutions of nu per year.
 
-    Series of scanning.md (S = 4.220745 for K = 5.8, xi = 45 deg; not K sin xi).
+    Series of docs/scanning.md, section Precession speed (S = 4.220745 for K = 5.8, xi = 45 deg; not K sin xi).
     """
     c2 = math.cos(xi_rad) ** 2
     f = 1.0 / (4.0 * k_rev_per_year**2 * math.sin(xi_rad) ** 2)

@@ -1,7 +1,7 @@
 """Catalogue-error statistics: E%(kappa), per-parameter summaries, histograms and the parallax zero-point.
 
 Errors are `fitted - true` per source, an array (n, 5) in the order of `PARAMETERS`: positions and parallax
-in uas, proper motions in uas/yr (physics.md section 7). Every function returns plain Python floats and
+in uas, proper motions in uas/yr (docs/statistics.md, section Errors). Every function returns plain Python floats and
 lists so that the results go straight into stats.json.
 """
 

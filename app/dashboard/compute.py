@@ -1,6 +1,6 @@
 """Compute: documents of the REST API -> plot-ready arrays (pure functions, no I/O).
 
-Track offsets follow physics.md 6.1: Delta alpha*_mid = (alpha - alpha_mid) cos delta_mid and
+Track offsets follow docs/physics.md, section Sun track: Delta alpha*_mid = (alpha - alpha_mid) cos delta_mid and
 Delta delta_mid = delta - delta_mid in mas, for k and n alike, relative to k at the middle sample.
 """
 

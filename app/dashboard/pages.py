@@ -99,7 +99,7 @@ class TrackPage(param.Parameterized):
 
 
 class EncounterPage(param.Parameterized):
-    """A constructed close encounter with a body (default: Jupiter, physics.md 6.2)."""
+    """A constructed close encounter with a body (default: Jupiter, docs/physics.md, section Jupiter encounter)."""
 
     body = param.Selector(default="jupiter", objects=list(DEFAULT_BODIES))
     tc = param.Number(2014.4, bounds=(1900, 2053), doc="encounter time t_c, Julian epoch")

@@ -1,7 +1,7 @@
 """Plot: HoloViews and Bokeh objects from the arrays of `compute` (no server needed to build or test them).
 
-Colours: k black and n red (physics.md 6.1); per-body curves from a fixed categorical palette; sky maps on a
-diverging palette with a symmetric colour scale.
+Colours: k black and n red (docs/dashboard.md, section Conventions); per-body curves from a fixed categorical
+palette; sky maps on a diverging palette with a symmetric colour scale.
 """
 
 import colorcet

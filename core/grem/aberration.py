@@ -1,6 +1,6 @@
 """Aberration: the observed direction s from the light-ray direction n and the observer's BCRS velocity.
 
-Full special-relativistic transformation (physics.md section 4):
+Full special-relativistic transformation (docs/physics.md, section Aberration):
     s = < n / gamma + beta + (n.beta) beta / (1 + 1/gamma) >,  beta = v/c,
 and the truncated classical one s = < n + beta >. Their difference is -(1/4) beta^2 sin(2 phi), at most
 (|v| / 2c)^2 (~534 uas at 30.5 km/s).

@@ -2,7 +2,7 @@
 
 Sign convention: k and n point from the observer towards the source; x_ob = x_B(t_r) - x_o(t) is the
 observer -> body vector at the retarded time, km. Results are the deflection vectors dn (rad, (..., 3))
-added to k; physics.md section 3.
+added to k; docs/physics.md, sections Monopole deflection and Quadrupole deflection.
 """
 
 import numpy as np

@@ -1,6 +1,6 @@
 """Coordinate direction k(t) of a source from its five astrometric parameters, and its partial derivatives.
 
-    m(t) = l + (t - t_ep + l.x_o(t)/c) mu - varpi x_o(t)/AU,   k = <m>      (physics.md section 2)
+    m(t) = l + (t - t_ep + l.x_o(t)/c) mu - varpi x_o(t)/AU,   k = <m>      (docs/physics.md, section Source direction)
 
 All vectors are BCRS/ICRS, shaped (..., 3); angles in rad unless a name says otherwise; times are TDB
 Julian dates; the Roemer delay l.x_o/c is switchable (default on) and must be the same in both models.

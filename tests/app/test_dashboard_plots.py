@@ -18,13 +18,13 @@ from core.stats import PARAMETERS, error_statistics, histograms
 
 @pytest.fixture(scope="module")
 def sun_track():
-    """physics.md 6.1 (Sun and Jupiter, 5-day steps)."""
+    """docs/physics.md, section Sun track (Sun and Jupiter, 5-day steps)."""
     return track(19.834, 34.678, 100.0, 68.0, -57.0, 2018.0, 2018.0, 2021.0, step_days=5.0, bodies=("sun", "jupiter"))
 
 
 @pytest.fixture(scope="module")
 def jupiter_encounter():
-    """physics.md 6.2."""
+    """docs/physics.md, section Jupiter encounter."""
     return encounter("jupiter", 2014.4, 18.0, 18.0, 92.3, 34.0, -21.0, 2014.0, 2014.0, 2017.0, step_days=5.0)
 
 

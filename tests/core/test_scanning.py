@@ -1,4 +1,4 @@
-"""The nominal scanning law: geometry, rates and counts of scanning.md, interpolation accuracy, field angles."""
+"""The nominal scanning law: geometry, rates and counts of docs/scanning.md, interpolation accuracy, field angles."""
 
 import math
 

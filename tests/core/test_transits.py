@@ -1,4 +1,4 @@
-"""Field-of-view transits: counts of scanning.md, completeness against brute force, exactness of the times."""
+"""Field-of-view transits: counts of docs/scanning.md, completeness against brute force, exactness of the times."""
 
 import math
 
@@ -14,7 +14,7 @@ T0_JD = float(iso_to_jd("2014-01-01T00:00"))
 T1_JD = float(iso_to_jd("2019-01-01T00:00"))
 N_SOURCES = 4000
 
-# Mean transits per source by |ecliptic latitude| (scanning.md, 5 years, no dead time).
+# Mean transits per source by |ecliptic latitude| (docs/scanning.md, section Transit counts; 5 years, no dead time).
 LATITUDE_TABLE = [((0, 6), 66), ((17, 24), 74), ((30, 37), 91), ((37, 44), 119), ((44, 53), 135),
                   ((53, 64), 97), ((64, 90.1), 84)]
 
@@ -56,7 +56,7 @@ def test_counts_per_source(transits):
     assert n.mean() == pytest.approx(88, abs=1.5)  # (T / spin period) * AC width
     per_field = np.bincount(transits.fov) / N_SOURCES
     assert per_field == pytest.approx([44, 44], abs=1.0)
-    assert n.min() >= 40 and 180 < n.max() < 260  # none zero; scanning.md: min ~46, max ~227
+    assert n.min() >= 40 and 180 < n.max() < 260  # none zero; expected min ~46, max ~227
 
 
 def test_counts_by_ecliptic_latitude(transits, sources):
