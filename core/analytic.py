@@ -40,6 +40,7 @@ from core.observations import SourceParameters, occulted_transits
 from core.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
 from core.pipeline import write_run
 from core.scanning import ScanningLaw
+from core.stats import parallax_zero_point_decision
 from core.time import iso_to_jd
 from core.transits import find_transits
 from core.vectors import dot, norm
@@ -337,8 +338,12 @@ def run_analytic(config: AnalyticConfig, run_dir, progress=None):
     extra = {"config": config.model_dump(mode="json"), "n_observations": n_observations, "convergence": [],
              "deflector": {"name": deflector.name, "gm_km3_s2": deflector.gm_km3_s2},
              "timings_s": {k: round(v, 3) for k, v in timings.items()}}
-    document = write_run(run_dir, catalog, solution.errors_uas, solution.solvable, solution.n_obs,
-                         remove_frame=False, keep_parallax_zero_point=config.keep_parallax_zero_point, extra=extra)
+    solvable = solution.solvable
+    zero_point = parallax_zero_point_decision(catalog.ra_rad[solvable], catalog.dec_rad[solvable],
+                                              keep=config.keep_parallax_zero_point)
+    document = write_run(run_dir, catalog, solution.errors_uas, solvable, solution.n_obs, remove_frame=False,
+                         keep_parallax_zero_point=not zero_point["parallax_zero_point_removed"],
+                         extra=extra | zero_point)
     progress("done", 1.0)
     return document
 

@@ -123,13 +123,18 @@ def _progress_bar():
 
 
 def _validated_config(model, fields, max_sources):
-    """A config model from CLI fields (None = default); errors name the option and its valid range."""
+    """A config model from CLI fields (None = default); errors name the option and its valid range or limit.
+
+    A RunConfig is also checked against the cost model with this machine's limits (core.cost.CostLimits.local).
+    """
     from pydantic import ValidationError
 
     from core.config import describe_errors
+    from core.cost import CostLimits
 
     try:
-        config = model(**{k: v for k, v in fields.items() if v is not None})
+        config = model.model_validate({k: v for k, v in fields.items() if v is not None},
+                                      context={"limits": CostLimits.local(max_sources)})
     except ValidationError as exc:
         field, _, message = describe_errors(exc).partition(":")
         raise ValueError(f"--{field.replace('_', '-')}:{message}") from None
@@ -154,6 +159,8 @@ def _report_run(args, doc):
         return _print_json(doc)
     print(f"run folder: {args.out}")
     print("\n".join(summary_lines(doc)))
+    if doc.get("parallax_zero_point_note"):
+        print(f"parallax zero-point: {doc['parallax_zero_point_note']}")
 
 
 def _run_solve(args):

@@ -3,15 +3,26 @@
 `RunConfig` is validated on construction and round-trips through JSON (`model_dump(mode="json")`,
 `model_validate_json`). Validation messages name the field and its valid range or values; use
 `describe_errors` for a one-line summary of a `pydantic.ValidationError`.
+
+Every option has a static range here (the single source of the ranges: the CLI, the REST API and the
+dashboard form all validate through these models). Integers and booleans are strict (no `true` for 1, no
+`2.0` for 2). Validated with `context={"limits": core.cost.CostLimits(...)}`, a `RunConfig` is also checked
+against the cost model (`core.cost.cost_problems`: configured maxima of sources, observations, memory,
+iterations and span, and whether the run can be solved at all); the errors name the field and the limit.
 """
 
-from datetime import datetime
+import math
+from datetime import datetime, timedelta
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator,
+)
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from core.catalog import CATALOG_NAMES  # noqa: F401  (re-exported: the REST schema takes names only)
 from core.constants import DEFAULT_BODIES
+from core.cost import CostLimits, cost_problems
 
 # Effects that can be left out of the fitting (truncated) model.
 EFFECTS = DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
@@ -21,6 +32,22 @@ Effect = Literal[EFFECTS]
 # Span of the JPL DE421 kernel (JD 2414864.5 .. 2471184.5), as TDB calendar dates.
 EPHEMERIS_START = datetime(1899, 7, 29)
 EPHEMERIS_END = datetime(2053, 10, 9)
+# Observations keep this far inside the kernel: retarded times, light times and the interpolation of body
+# states reach outside the observing period (by days for the outer planets).
+EPHEMERIS_MARGIN_DAYS = 30
+PERIOD_START = EPHEMERIS_START + timedelta(days=EPHEMERIS_MARGIN_DAYS)
+PERIOD_END = EPHEMERIS_END - timedelta(days=EPHEMERIS_MARGIN_DAYS)
+
+# Documented ranges of the run options (see the Field descriptions).
+KNOT_SECONDS_RANGE = (10.0, 86_400.0)  # attitude knot interval, s (automatic values are clipped to it too)
+SIGMA_AC_OVER_AL_RANGE = (0.1, 1_000.0)  # AC weight (sigma_AL / sigma_AC)^2 from 1e-6 to 100
+TOLERANCE_UAS_RANGE = (1e-8, 1e3)
+MAX_ITERATIONS_CAP = 10_000  # static cap; services configure a lower one (CostLimits.max_iterations)
+# Extra (fictitious) deflectors: mass, distance from the barycentre at J2000 and speed.
+MASS_MJUP_MAX = 1e4  # about 9.5 solar masses
+DISTANCE_AU_RANGE = (0.1, 1e5)
+# 1 % of the speed of light: the deflector moves uniformly and the model's retarded time assumes v << c.
+SPEED_KMS_MAX = 2_997.92458
 
 
 def canonical_iso(value: str, field: str) -> datetime:
@@ -30,10 +57,10 @@ def canonical_iso(value: str, field: str) -> datetime:
         raise ValueError(f"{field} must be an ISO date such as 2014-01-01T00:00, got {value!r}") from None
     if stamp.tzinfo is not None:
         raise ValueError(f"{field} must be a TDB calendar date without a time zone, got {value!r}")
-    if not EPHEMERIS_START <= stamp <= EPHEMERIS_END:
+    if not PERIOD_START <= stamp <= PERIOD_END:
         raise ValueError(
-            f"{field} must lie inside the DE421 span {EPHEMERIS_START:%Y-%m-%d}..{EPHEMERIS_END:%Y-%m-%d}, "
-            f"got {value!r}"
+            f"{field} must lie within {PERIOD_START:%Y-%m-%d}..{PERIOD_END:%Y-%m-%d} (the DE421 span less "
+            f"{EPHEMERIS_MARGIN_DAYS} days at each end), got {value!r}"
         )
     return stamp
 
@@ -47,13 +74,33 @@ class ExtraDeflector(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    mass_mjup: float = Field(gt=0, description="mass in Jupiter masses")
-    x_au: float = Field(description="barycentric position, au")
-    y_au: float
-    z_au: float
-    vx_kms: float = Field(0.0, description="barycentric velocity, km/s")
-    vy_kms: float = 0.0
-    vz_kms: float = 0.0
+    mass_mjup: float = Field(gt=0, le=MASS_MJUP_MAX, strict=True, description="mass in Jupiter masses")
+    x_au: float = Field(strict=True, description=(
+        f"barycentric position at J2000, au; distance {DISTANCE_AU_RANGE[0]:g}..{DISTANCE_AU_RANGE[1]:g} au"))
+    y_au: float = Field(strict=True)
+    z_au: float = Field(strict=True)
+    vx_kms: float = Field(0.0, strict=True, description=f"barycentric velocity, km/s; speed <= {SPEED_KMS_MAX} "
+                          "(0.01 c)")
+    vy_kms: float = Field(0.0, strict=True)
+    vz_kms: float = Field(0.0, strict=True)
+
+    @model_validator(mode="after")
+    def _physical(self):
+        problems = []
+        position = (self.x_au, self.y_au, self.z_au)
+        distance = math.hypot(*position)
+        if not DISTANCE_AU_RANGE[0] <= distance <= DISTANCE_AU_RANGE[1]:
+            field = ("x_au", "y_au", "z_au")[max(range(3), key=lambda i: abs(position[i]))]
+            problems.append((field, f"the distance from the barycentre is {distance:.6g} au; it must be within "
+                                    f"{DISTANCE_AU_RANGE[0]:g}..{DISTANCE_AU_RANGE[1]:g} au"))
+        velocity = (self.vx_kms, self.vy_kms, self.vz_kms)
+        speed = math.hypot(*velocity)
+        if speed > SPEED_KMS_MAX:
+            field = ("vx_kms", "vy_kms", "vz_kms")[max(range(3), key=lambda i: abs(velocity[i]))]
+            problems.append((field, f"the speed is {speed:.6g} km/s; it must be at most {SPEED_KMS_MAX} km/s "
+                                    "(0.01 c)"))
+        raise_field_errors(type(self).__name__, problems, self)
+        return self
 
     @classmethod
     def from_spec(cls, spec: str) -> "ExtraDeflector":
@@ -107,7 +154,8 @@ class RunConfig(ObservingPeriod):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    sources: int = Field(100_000, gt=0, description="number of sources (the caller enforces the maximum)")
+    sources: int = Field(100_000, gt=0, strict=True, description="number of sources (the service and the CLI "
+                         "enforce a maximum and the cost limits of core.cost)")
     catalog: str = Field("gaia-bright", min_length=1, description="'gaia-bright', 'uniform' or a file path")
     missing: list[Effect] = Field(
         default_factory=lambda: ["jupiter"],
@@ -118,16 +166,23 @@ class RunConfig(ObservingPeriod):
     end: str = Field("2019-01-01T00:00", validate_default=True, description="end of observations, ISO, after start")
     mode: Literal["linear", "iterative"] = "linear"
     solver: Literal["pcg", "si"] = "pcg"
-    fix_attitude: bool = False
-    keep_parallax_zero_point: bool = False
-    knot_seconds: float | None = Field(None, gt=0, description="attitude knot interval, s; null = automatic")
-    sigma_ac_over_al: float = Field(5.0, gt=0)
+    fix_attitude: bool = Field(False, strict=True)
+    keep_parallax_zero_point: bool = Field(False, strict=True)
+    knot_seconds: float | None = Field(
+        None, ge=KNOT_SECONDS_RANGE[0], le=KNOT_SECONDS_RANGE[1], strict=True,
+        description=f"attitude knot interval, {KNOT_SECONDS_RANGE[0]:g}..{KNOT_SECONDS_RANGE[1]:g} s; null = "
+        "automatic (~100 observations per interval)")
+    sigma_ac_over_al: float = Field(
+        5.0, ge=SIGMA_AC_OVER_AL_RANGE[0], le=SIGMA_AC_OVER_AL_RANGE[1], strict=True,
+        description="sigma_AC / sigma_AL: the AC observations weigh (sigma_AL / sigma_AC)^2")
     primary_sources: int = Field(
-        200_000, gt=0, description="at most this many (random) primary sources determine the attitude; the "
-        "others are solved afterwards with the attitude fixed, one 5x5 system each")
-    max_iterations: int = Field(200, ge=1)
-    tolerance_uas: float = Field(1e-4, gt=0)
-    seed: int = Field(0, ge=0)
+        200_000, gt=0, strict=True, description="at most this many (random) primary sources determine the "
+        "attitude; the others are solved afterwards with the attitude fixed, one 5x5 system each")
+    max_iterations: int = Field(200, ge=1, le=MAX_ITERATIONS_CAP, strict=True,
+                                description="solver iteration limit (services configure a lower cap)")
+    tolerance_uas: float = Field(1e-4, ge=TOLERANCE_UAS_RANGE[0], le=TOLERANCE_UAS_RANGE[1], strict=True,
+                                 description="convergence threshold of the solver, uas")
+    seed: int = Field(0, ge=0, le=2**32 - 1, strict=True)
 
     @field_validator("missing", mode="before")
     @classmethod
@@ -146,6 +201,27 @@ class RunConfig(ObservingPeriod):
             raise ValueError(f"each effect may be given once; repeated: {', '.join(duplicates)}")
         return value
 
+    @model_validator(mode="after")
+    def _within_limits(self, info: ValidationInfo):
+        limits = (info.context or {}).get("limits") if isinstance(info.context, dict) else None
+        if limits is not None:
+            raise_field_errors(type(self).__name__, cost_problems(self, limits), self)
+        return self
+
+
+def validate_run_config(data: dict, limits: CostLimits) -> "RunConfig":
+    """A RunConfig from plain data, checked against the cost limits too (ValidationError naming the field)."""
+    return RunConfig.model_validate(data, context={"limits": limits})
+
+
+def raise_field_errors(title: str, problems: list[tuple[str, str]], model: BaseModel) -> None:
+    """Raise one ValidationError holding each (field, message) problem at that field's location; none: return."""
+    if problems:
+        raise ValidationError.from_exception_data(title, [
+            InitErrorDetails(type=PydanticCustomError("value_error", message), loc=(field,),
+                             input=getattr(model, field, None))
+            for field, message in problems
+        ])
 
 
 def describe_errors(exc: ValidationError) -> str:

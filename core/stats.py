@@ -124,6 +124,54 @@ def parallax_zero_point_uas(parallax_errors):
     return float(mu)
 
 
+# The global parallax zero-point is estimated from, and removed from, a catalogue only where it means a global
+# offset: at least ZERO_POINT_MIN_SOURCES sources, with at least ZERO_POINT_MIN_PER_CELL of them in each of the
+# ZERO_POINT_SKY_CELLS equal-area sky cells (3 bands in sin(dec) split at +-1/3, times 4 quadrants in RA).
+# A smaller or partial-sky sample would take its own (local, deflection-shaped) errors for the zero-point:
+# one source's whole parallax error, for instance.
+ZERO_POINT_MIN_SOURCES = 1000
+ZERO_POINT_SKY_CELLS = 12
+ZERO_POINT_MIN_PER_CELL = 20
+
+
+def sky_cell_counts(ra_rad, dec_rad):
+    """Sources in each of the 12 equal-area cells (3 bands in sin(dec) x 4 quadrants in RA), shape (12,)."""
+    ra = np.remainder(np.asarray(ra_rad, dtype=np.float64), 2 * np.pi)
+    band = np.clip(np.floor((np.sin(np.asarray(dec_rad, dtype=np.float64)) + 1.0) * 1.5), 0, 2).astype(int)
+    quadrant = np.clip(np.floor(ra / (np.pi / 2)), 0, 3).astype(int)
+    return np.bincount(4 * band + quadrant, minlength=ZERO_POINT_SKY_CELLS)
+
+
+def parallax_zero_point_rule(ra_rad, dec_rad):
+    """(applicable, reason): whether the sources (ra, dec in rad) can define a global parallax zero-point.
+
+    Applicable for at least ZERO_POINT_MIN_SOURCES sources with at least ZERO_POINT_MIN_PER_CELL in every one of
+    the ZERO_POINT_SKY_CELLS equal-area sky cells (`sky_cell_counts`); the reason says which test decided.
+    """
+    n = int(np.size(ra_rad))
+    if n < ZERO_POINT_MIN_SOURCES:
+        return False, (f"not removed: {n} sources, fewer than the {ZERO_POINT_MIN_SOURCES} needed to estimate a "
+                       "global parallax zero-point")
+    counts = sky_cell_counts(ra_rad, dec_rad)
+    sparse = int(np.count_nonzero(counts < ZERO_POINT_MIN_PER_CELL))
+    if sparse:
+        return False, (f"not removed: {sparse} of the {ZERO_POINT_SKY_CELLS} equal-area sky cells hold fewer than "
+                       f"{ZERO_POINT_MIN_PER_CELL} sources; a global zero-point needs the whole sky")
+    return True, (f"removed: estimated from {n} sources covering the whole sky (at least {int(counts.min())} in "
+                  f"each of {ZERO_POINT_SKY_CELLS} equal-area cells)")
+
+
+def parallax_zero_point_decision(ra_rad, dec_rad, keep=False):
+    """The stats.json keys parallax_zero_point_removed (bool) and parallax_zero_point_note (str, why).
+
+    Removed when the rule allows it (`parallax_zero_point_rule`) unless `keep` (the run asked to keep it).
+    """
+    applicable, reason = parallax_zero_point_rule(ra_rad, dec_rad)
+    if applicable and keep:
+        reason = "not removed: keep_parallax_zero_point was requested"
+    return {"parallax_zero_point_removed": bool(applicable and not keep), "parallax_zero_point_note": reason}
+
+
 def error_statistics(errors, *, remove_parallax_zero_point=True, kappa=KAPPA):
     """The statistics block of stats.json for `errors` (n, 5) in uas and uas/yr.
 

@@ -191,3 +191,22 @@ def test_analytic_cli_bad_input_exits_2(tmp_path, args, option):
     assert result.returncode == 2
     assert option in result.stderr and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_one_source_keeps_its_parallax_error(tmp_path, capsys):
+    # A single source cannot define a global parallax zero-point: its own error must not be removed as one.
+    from core.cli import main
+
+    path = tmp_path / "one.csv"
+    Table({"source_id": [1], "ra": [145.19], "dec": [14.77], "parallax": [0.75]}).write(path)
+    status = main(["analytic", "--sources", "1", "--catalog", str(path), "--missing", "jupiter",
+                   "--out", str(tmp_path / "run"), "--json"])
+    assert status == 0, capsys.readouterr().err
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["parallax_zero_point_removed"] is False
+    assert doc["parallax_zero_point_note"].startswith("not removed: 1 sources, fewer than the 1000")
+    assert doc["max_abs_error"] == doc["max_abs_error_raw"] and doc["E_percent"] == doc["E_percent_raw"]
+    parallax = doc["parameters"]["parallax_uas"]
+    assert parallax["max_abs"] == abs(doc["parallax_zero_point_uas"]) > 1.0  # the raw error, not zero
+    stored = json.loads((tmp_path / "run" / "stats.json").read_text())
+    assert stored["parallax_zero_point_note"] == doc["parallax_zero_point_note"]

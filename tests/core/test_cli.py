@@ -93,3 +93,27 @@ def test_solve_bad_options_exit_2(args, option):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and option in lines[0] and "Traceback" not in result.stderr
+
+
+# In process (core.cli.main): a refused run exits 2 before anything starts, naming the option and the limit.
+@pytest.mark.parametrize("args, words", [
+    (["--knot-seconds", "1"], "--knot-seconds: Input should be greater than or equal to 10"),
+    (["--knot-seconds", "5e-324"], "--knot-seconds: Input should be greater than or equal to 10"),
+    (["--sources", "100", "--start", "2014-01-01T00:00", "--end", "2015-01-01T00:00"],
+     "--sources: ~4.98 observations per attitude knot interval"),
+    (["--sources", "1"], "--sources: at least 10 sources"),
+    (["--sources", "2000", "--end", "2014-01-01T00:01"], "--end: the period start..end is"),
+    (["--start", "1899-07-29T00:00"], "--start: start must lie within 1899-08-28..2053-09-09"),
+    (["--extra-deflector", "mass_mjup=1e30,x_au=0,y_au=0,z_au=100"], "--extra-deflector: extra deflector: mass_mjup"),
+    (["--extra-deflector", "mass_mjup=1,x_au=1e300,y_au=0,z_au=0"], "x_au: the distance from the barycentre"),
+    (["--extra-deflector", "mass_mjup=1,x_au=0,y_au=0,z_au=10,vx_kms=1e6"], "vx_kms: the speed is 1e+06 km/s"),
+    (["--sources", "6000000"], "--sources: Input should be less than or equal to 5000000 (limit max_sources)"),
+])
+def test_solve_refusals_exit_2_in_process(tmp_path, capsys, args, words):
+    from core.cli import main
+
+    out = tmp_path / "run"
+    assert main(["solve", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and words in err, err
+    assert not out.exists()

@@ -6,8 +6,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.stats import (
-    KAPPA, PARAMETERS, e_percent, error_statistics, histograms, parallax_zero_point_uas, parameter_summary,
-    symmetric_log_edges,
+    KAPPA, PARAMETERS, ZERO_POINT_MIN_PER_CELL, ZERO_POINT_MIN_SOURCES, e_percent, error_statistics, histograms,
+    parallax_zero_point_decision, parallax_zero_point_rule, parallax_zero_point_uas, parameter_summary,
+    sky_cell_counts, symmetric_log_edges,
 )
 
 STATS_KEYS = {"kappa", "E_percent", "max_abs_error", "E_percent_raw", "max_abs_error_raw",
@@ -157,3 +158,59 @@ def test_bad_values_are_rejected(values):
     for function in (parameter_summary, parallax_zero_point_uas):
         with pytest.raises(ValueError):
             function(values)
+
+
+def uniform_sky(n, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0, 2 * np.pi, n), np.arcsin(rng.uniform(-1, 1, n))
+
+
+def test_sky_cells_are_the_twelve_equal_area_cells():
+    # one point at the centre of each cell: bands sin(dec) in (-1, -1/3), (-1/3, 1/3), (1/3, 1); RA quadrants
+    ra = np.tile(np.radians([45.0, 135.0, 225.0, 315.0]), 3)
+    dec = np.repeat(np.arcsin([-2 / 3, 0.0, 2 / 3]), 4)
+    assert sky_cell_counts(ra, dec).tolist() == [1] * 12
+    assert sky_cell_counts([0.0, 2 * np.pi], [np.pi / 2, -np.pi / 2]).tolist() == [1] + [0] * 7 + [1] + [0] * 3
+    counts = sky_cell_counts(*uniform_sky(120_000))
+    assert counts.sum() == 120_000 and np.all(np.abs(counts - 10_000) < 5 * 100)  # equal areas: Poisson 1 sigma
+
+
+def test_zero_point_rule_needs_enough_sources():
+    applied, reason = parallax_zero_point_rule(*uniform_sky(ZERO_POINT_MIN_SOURCES - 1))
+    assert not applied and f"{ZERO_POINT_MIN_SOURCES - 1} sources" in reason and "not removed" in reason
+    applied, reason = parallax_zero_point_rule(np.radians([145.19]), np.radians([14.77]))  # the one source
+    assert not applied and "1 sources, fewer than the 1000" in reason
+
+
+def test_zero_point_rule_needs_the_whole_sky():
+    ra, dec = uniform_sky(20_000)
+    north = dec > 0  # the southern band's 4 cells are empty
+    applied, reason = parallax_zero_point_rule(ra[north], dec[north])
+    assert not applied and "4 of the 12 equal-area sky cells" in reason
+    half = ra < np.pi  # two RA quadrants of every band are empty
+    assert "6 of the 12" in parallax_zero_point_rule(ra[half], dec[half])[1]
+    applied, reason = parallax_zero_point_rule(ra, dec)
+    assert applied and reason.startswith("removed: estimated from 20000 sources")
+
+
+def test_zero_point_rule_threshold_per_cell():
+    ra, dec = uniform_sky(12 * 200)
+    in_cell = np.flatnonzero((ra < np.pi / 2) & (np.sin(dec) < -1 / 3))  # the first cell, ~200 sources
+    keep = np.ones(ra.size, bool)
+    keep[in_cell[ZERO_POINT_MIN_PER_CELL:]] = False  # exactly the minimum left in that cell
+    assert parallax_zero_point_rule(ra[keep], dec[keep])[0]
+    keep[in_cell[ZERO_POINT_MIN_PER_CELL - 1]] = False
+    assert not parallax_zero_point_rule(ra[keep], dec[keep])[0]
+
+
+@pytest.mark.parametrize(("n", "keep", "removed", "words"), [
+    (5000, False, True, "removed: estimated from 5000"),
+    (5000, True, False, "keep_parallax_zero_point was requested"),
+    (10, False, False, "10 sources, fewer than"),
+    (10, True, False, "10 sources, fewer than"),
+])
+def test_zero_point_decision(n, keep, removed, words):
+    decision = parallax_zero_point_decision(*uniform_sky(n), keep=keep)
+    assert decision["parallax_zero_point_removed"] is removed
+    assert words in decision["parallax_zero_point_note"]
+    assert json.loads(json.dumps(decision)) == decision
