@@ -31,18 +31,17 @@ from numba import njit, prange
 from pydantic import ConfigDict, Field, model_validator
 
 from core import constants as const
-from core.catalog import load_catalog
 from core.config import ExtraDeflector, ObservingPeriod
 from core.ephemeris import default_ephemeris
 from core.grem import RelativityModel, coordinate_direction, normal_triad, solar_system_deflector, tangent_vectors
 from core.grem.source import time_since_epoch_yr
-from core.observations import SourceParameters, occulted_transits
+from core.observations import occulted_transits
 from core.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
 from core.pipeline import write_run
 from core.scanning import ScanningLaw
 from core.stats import parallax_zero_point_decision
-from core.time import iso_to_jd
 from core.transits import find_transits
+from core.truth import observing_period, truth_catalogue
 from core.vectors import dot, norm
 
 # Observations per block of the finite fits.
@@ -305,12 +304,9 @@ def run_analytic(config: AnalyticConfig, run_dir, progress=None):
     start = time.perf_counter()
     timings = {}
     eph = default_ephemeris()
-    start_jd, end_jd = float(iso_to_jd(config.start)), float(iso_to_jd(config.end))
-    eph.check_span([start_jd, end_jd])
+    start_jd, end_jd = observing_period(config)
     progress("catalogue", 0.0)
-    catalog = load_catalog(config.catalog, n=config.sources, seed=config.seed)
-    truth = SourceParameters(catalog.ra_rad, catalog.dec_rad, catalog.parallax_mas, catalog.pmra_mas_yr,
-                             catalog.pmdec_mas_yr, 0.5 * (start_jd + end_jd))
+    catalog, truth = truth_catalogue(config, start_jd, end_jd)
     deflector, observer = config.deflector(eph), GaiaLikeObserver(eph)
     timings["catalogue"] = time.perf_counter() - start
     tick = time.perf_counter()

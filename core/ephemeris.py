@@ -55,7 +55,7 @@ def default_ephemeris():
 
 
 @dataclass
-class _HermiteGrid:
+class HermiteGrid:
     """Cubic Hermite pieces on a uniform grid: coef[i] = (c0, c1, c2, c3) with x = c0 + c1 s + c2 s^2 + c3 s^3."""
 
     origin_jd: float
@@ -70,6 +70,19 @@ class _HermiteGrid:
         coef = np.stack([p0, v0, 3 * (p1 - p0) - 2 * v0 - v1, 2 * (p0 - p1) + v0 + v1], axis=1)
         return cls(origin_jd, step_days, first, np.ascontiguousarray(coef))
 
+    @classmethod
+    def sampled(cls, state, origin_jd, step_days, t_start_jd, t_end_jd, margin_days=0.0):
+        """The grid of any state function t_jd -> (km, km/s) on the nodes origin + i step covering the period."""
+        first = int(np.floor((t_start_jd - margin_days - origin_jd) / step_days))
+        last = int(np.ceil((t_end_jd + margin_days - origin_jd) / step_days))
+        pos, vel = state(origin_jd + step_days * np.arange(first, last + 1))
+        return cls.from_nodes(origin_jd, step_days, first, pos, vel * SECONDS_PER_DAY)
+
+    @property
+    def t0_jd(self):
+        """Time of the first node."""
+        return self.origin_jd + self.first * self.step_days
+
     @property
     def last(self):
         return self.first + len(self.coef_km)
@@ -77,8 +90,21 @@ class _HermiteGrid:
     def evaluate(self, t_jd):
         """Position (km) and velocity (km/day) at times inside the grid, arrays (..., 3)."""
         t = np.ascontiguousarray(t_jd, dtype=float).reshape(-1)
-        pos, vel = _evaluate_hermite(self.coef_km, self.origin_jd + self.first * self.step_days, self.step_days, t)
+        pos, vel = _evaluate_hermite(self.coef_km, self.t0_jd, self.step_days, t)
         return pos.reshape(np.shape(t_jd) + (3,)), vel.reshape(np.shape(t_jd) + (3,))
+
+
+@numba.njit(cache=True, inline="always")
+def hermite_state_nb(coef, t0_jd, step_days, t_jd, pos, vel):
+    """Cubic Hermite grid coef (pieces, 4, 3) starting at t0_jd: position (km) and velocity (km/day) at t_jd
+    into pos, vel (3,); times outside the grid use its first or last piece."""
+    u = (t_jd - t0_jd) / step_days
+    i = min(max(int(np.floor(u)), 0), coef.shape[0] - 1)
+    s = u - i
+    for a in range(3):
+        c0, c1, c2, c3 = coef[i, 0, a], coef[i, 1, a], coef[i, 2, a], coef[i, 3, a]
+        pos[a] = c0 + s * (c1 + s * (c2 + s * c3))
+        vel[a] = (c1 + s * (2.0 * c2 + 3.0 * s * c3)) / step_days
 
 
 @numba.njit(cache=True, nogil=True)
@@ -86,15 +112,8 @@ def _evaluate_hermite(coef, t0_jd, step_days, t_jd):
     n = t_jd.size
     pos = np.empty((n, 3))
     vel = np.empty((n, 3))
-    last = coef.shape[0] - 1
     for j in range(n):
-        u = (t_jd[j] - t0_jd) / step_days
-        i = min(max(int(np.floor(u)), 0), last)
-        s = u - i
-        for a in range(3):
-            c0, c1, c2, c3 = coef[i, 0, a], coef[i, 1, a], coef[i, 2, a], coef[i, 3, a]
-            pos[j, a] = c0 + s * (c1 + s * (c2 + s * c3))
-            vel[j, a] = (c1 + s * (2.0 * c2 + 3.0 * s * c3)) / step_days
+        hermite_state_nb(coef, t0_jd, step_days, t_jd[j], pos[j], vel[j])
     return pos, vel
 
 
@@ -172,7 +191,7 @@ class Ephemeris:
         last = min(last + 120, int(np.floor((self.end_jd - self.start_jd) / h)))
         nodes = self.start_jd + h * np.arange(first, last + 1)
         pos, vel = self.state_exact(body, nodes)
-        grid = _HermiteGrid.from_nodes(self.start_jd, h, first, pos, vel * SECONDS_PER_DAY)
+        grid = HermiteGrid.from_nodes(self.start_jd, h, first, pos, vel * SECONDS_PER_DAY)
         self._grids[body] = grid
         return grid
 

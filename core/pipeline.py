@@ -1,43 +1,50 @@
 """The catalogue-error experiment end to end: config -> catalogue -> transits -> observations (generating
 model) -> AGIS-lite solve (fitting model) -> errors -> statistics and HEALPix maps -> run folder.
 
-Run folder: stats.json (architecture.md), errors.fits (one row per source), maps/<parameter>.fits.
+The stages are plain functions over a `Setup` (what `prepare` derives from a RunConfig):
+    prepare -> observe (primaries: transits + one synthesis pass for both models, occultation and partials)
+    -> solve -> solve_secondaries (streamed in batches, attitude fixed) -> write_run.
+Run folder: stats.json (docs/statistics.md), errors.fits (one row per source), maps/<parameter>.fits.
 """
 
 import json
 import platform
 import time
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+import healpy as hp
 import numpy as np
 from astropy.table import Table
 
 from core import constants as const
-from core.catalog import load_catalog
 from core.config import RunConfig
 from core.ephemeris import default_ephemeris
 from core.grem import RelativityModel
-from core.observations import SourceParameters, design_partials, field_angles_of, occulted_transits, wrap_difference
+from core.observations import SourceParameters
 from core.observer import GaiaLikeObserver
-from core.scanning import ScanningLaw
+from core.scanning import ScanningLaw, wrap_pi
 from core.skymap import median_maps, write_maps
-from core.solver import AttitudeSplines, LinearSystem, fit_frame, solve_pcg, solve_simple_iteration
+from core.solver import AttitudeSplines, Frame, LinearSystem, solve_pcg, solve_simple_iteration
 from core.stats import PARAMETERS, error_statistics
-from core.time import iso_to_jd
+from core.synthesis import ModelSet, state_grid, synthesise
 from core.transits import find_transits
+from core.truth import observing_period, truth_catalogue
 
 # The stages reported to progress(stage, fraction), in order.
-STAGES = ("catalogue", "transits", "partials", "observations", "solve", "secondaries", "statistics", "write")
-# Target number of AL observations per attitude knot interval (agis.md: 50-150), and the allowed knot range.
+STAGES = ("catalogue", "transits", "synthesis", "solve", "secondaries", "statistics", "write")
+# Target number of AL observations per attitude knot interval (50-150 keeps the attitude well determined
+# and its noise low), and the allowed knot range.
 OBSERVATIONS_PER_KNOT = 100
 KNOT_SECONDS_RANGE = (10.0, 86_400.0)
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
 ITERATIVE_START_SIGMA_UAS = 1000.0
 ITERATIVE_MAX_OUTER = 10
-# Secondary sources are solved in batches of this many (bounds memory at ~1 GB per 1e5 sources).
-SECONDARY_BATCH_SOURCES = 100_000
+# HEALPix resolution of the sky order in which sources are processed (cache locality).
+SKY_ORDER_NSIDE = 128
+# Sources observed and solved per batch once the attitude is known (bounds memory at ~1 GB per batch).
+SECONDARY_BATCH_SOURCES = 50_000
 
 
 def _noop(stage, fraction):
@@ -66,163 +73,165 @@ def automatic_knot_seconds(n_transits, duration_s):
     return float(np.clip(OBSERVATIONS_PER_KNOT / max(rate, 1e-12), *KNOT_SECONDS_RANGE))
 
 
-def _residual_uas(angles_a, angles_b):
-    (eta_a, zeta_a), (eta_b, zeta_b) = angles_a, angles_b
-    return np.stack([wrap_difference(eta_a, eta_b), zeta_a - zeta_b], axis=-1) / const.UAS
+def angle_differences_uas(angles_a, angles_b):
+    """(eta, zeta) a - b, (M, 2) in uas, for angle arrays (M, 2) in rad (eta wrapped to (-pi, pi])."""
+    return np.stack([wrap_pi(angles_a[:, 0] - angles_b[:, 0]), angles_a[:, 1] - angles_b[:, 1]], axis=-1) / const.UAS
 
 
-def parameter_errors_uas(fitted, truth):
-    """fitted - truth (N, 5) in uas and uas/yr, with d alpha* = d alpha cos delta."""
-    d_ra = np.remainder(fitted.ra_rad - truth.ra_rad + np.pi, 2 * np.pi) - np.pi
-    return np.stack([
-        d_ra * np.cos(truth.dec_rad) / const.UAS, (fitted.dec_rad - truth.dec_rad) / const.UAS,
-        (fitted.parallax_mas - truth.parallax_mas) * 1e3, (fitted.pmra_mas_yr - truth.pmra_mas_yr) * 1e3,
-        (fitted.pmdec_mas_yr - truth.pmdec_mas_yr) * 1e3], axis=-1)
+@dataclass(frozen=True)
+class Setup:
+    """What one run derives from its RunConfig before observing: catalogue, truth, law, observer, models and
+    the split into primary sources (determine the attitude) and secondary ones (solved with it fixed)."""
+
+    config: RunConfig
+    start_jd: float
+    end_jd: float
+    catalog: object
+    truth: SourceParameters
+    law: ScanningLaw
+    observer: object  # HermiteGrid of the Gaia-like observer (core.synthesis.state_grid)
+    models: ModelSet  # [generating, fitting]
+    primary: np.ndarray  # int64 indices of the primary sources (empty when the attitude is fixed)
+    secondary: np.ndarray  # int64 indices of the others
+
+    @property
+    def duration_s(self):
+        return (self.end_jd - self.start_jd) * const.SECONDS_PER_DAY
 
 
-class Experiment:
-    """The prepared pieces of one run (catalogue, law, transits, models, linear system)."""
+def prepare(config: RunConfig, progress=_noop) -> Setup:
+    """Catalogue, scanning law, observer and models of a run; the primaries drawn with the run's seed."""
+    eph = default_ephemeris()
+    start_jd, end_jd = observing_period(config)
+    progress("catalogue", 0.0)
+    catalog, truth = truth_catalogue(config, start_jd, end_jd)
+    n = len(catalog)
+    # Sources in sky order (nested HEALPix): neighbours on a scan are neighbours in memory.
+    everyone = np.argsort(hp.vec2pix(SKY_ORDER_NSIDE, *catalog.unit_vectors().T, nest=True), kind="stable")
+    is_primary = np.zeros(n, dtype=bool)
+    if config.fix_attitude:
+        pass
+    elif config.mode == "linear" and n > config.primary_sources:
+        is_primary[np.random.default_rng(config.seed + 2).choice(n, config.primary_sources, replace=False)] = True
+    else:
+        is_primary[:] = True
+    models = ModelSet.of([generating_model(config, eph), fitting_model(config, eph)], start_jd, end_jd, eph)
+    observer = state_grid(GaiaLikeObserver(eph).state, start_jd, end_jd, eph)
+    return Setup(config, start_jd, end_jd, catalog, truth, ScanningLaw(start_jd, end_jd), observer, models,
+                 everyone[is_primary[everyone]], everyone[~is_primary[everyone]])
 
-    def __init__(self, config, progress=_noop):
-        self.config = config
-        self.timings = {}
-        tick = time.perf_counter()
-        self.eph = default_ephemeris()
-        self.start_jd, self.end_jd = float(iso_to_jd(config.start)), float(iso_to_jd(config.end))
-        self.eph.check_span([self.start_jd, self.end_jd])
-        progress("catalogue", 0.0)
-        self.catalog = load_catalog(config.catalog, n=config.sources, seed=config.seed)
-        self.truth = SourceParameters(self.catalog.ra_rad, self.catalog.dec_rad, self.catalog.parallax_mas,
-                                      self.catalog.pmra_mas_yr, self.catalog.pmdec_mas_yr,
-                                      0.5 * (self.start_jd + self.end_jd))
-        self.timings["catalogue"] = time.perf_counter() - tick
-        tick = time.perf_counter()
-        progress("transits", 0.0)
-        self.law = ScanningLaw(self.start_jd, self.end_jd)
-        self.observer = GaiaLikeObserver(self.eph)
-        transits = find_transits(self.law, self.catalog.unit_vectors(), self.start_jd, self.end_jd,
-                                 progress=lambda f: progress("transits", f))
-        self.generating = generating_model(config, self.eph)
-        self.fitting = fitting_model(config, self.eph)  # may be replaced to refit the same data
-        self.generated = None  # field angles with the generating model, once computed
-        hidden = occulted_transits(self.truth, transits, self.generating, self.observer)
-        self.all_transits = _subset(transits, ~hidden) if hidden.any() else transits
-        self.n_occulted = int(hidden.sum())
-        # Primaries determine the attitude (linear mode); the others are solved afterwards with it fixed.
-        n = len(self.catalog)
-        self.primary_sources = None
-        if config.mode == "linear" and n > config.primary_sources and not config.fix_attitude:
-            chosen = np.random.default_rng(config.seed + 2).choice(n, config.primary_sources, replace=False)
-            self.primary_sources = np.zeros(n, dtype=bool)
-            self.primary_sources[chosen] = True
-            self.transits = _subset(self.all_transits, self.primary_sources[self.all_transits.source_index])
-        else:
-            self.transits = self.all_transits
-        self.timings["transits"] = time.perf_counter() - tick
-        tick = time.perf_counter()
-        progress("partials", 0.0)
-        duration_s = (self.end_jd - self.start_jd) * const.SECONDS_PER_DAY
-        self.knot_seconds = config.knot_seconds or automatic_knot_seconds(len(self.transits), duration_s)
-        self.splines = AttitudeSplines(self.start_jd, self.end_jd, self.knot_seconds)
-        self.system = self.linear_system(self.transits, fit_attitude=not config.fix_attitude)
-        self.timings["partials"] = time.perf_counter() - tick
 
-    def linear_system(self, transits, fit_attitude):
-        """The design equations of these transits at the true parameters (all sources as unknowns)."""
-        partials = design_partials(self.truth, transits, self.law, self.observer)
-        first, weights = self.splines.basis(transits.t_jd)
-        return LinearSystem(transits.source_index, partials.source, first, weights, partials.attitude_axes,
-                            np.array([1.0, 1.0 / self.config.sigma_ac_over_al**2]), len(self.catalog),
-                            self.splines.n_coefficients, fit_attitude=fit_attitude)
+@dataclass
+class Observations:
+    """The visible transits of a set of sources (source_index local to that set) and their synthesis."""
 
-    def solve_secondaries(self, solution, progress=_noop):
-        """Secondary sources in batches, each one 5x5 solve with the attitude of the primary solution.
+    index: np.ndarray  # global indices of the sources
+    transits: object  # core.transits.Transits, occulted transits removed
+    angles: np.ndarray  # (n_models, M, 2) rad, or with differences (n_models - 1, M, 2) model 0 - j in uas
+    source_partials: np.ndarray  # (M, 2, 5)
+    attitude_axes: np.ndarray  # (M, 3)
+    n_occulted: int
+    seconds: dict  # wall time of "transits" and "synthesis"
 
-        Batches of SECONDARY_BATCH_SOURCES keep the memory of their observations and partials bounded.
-        """
-        secondary = np.flatnonzero(~self.primary_sources)
-        in_batch = np.zeros(len(self.catalog), dtype=bool)
-        for lo in range(0, secondary.size, SECONDARY_BATCH_SOURCES):
-            in_batch[:] = False
-            in_batch[secondary[lo:lo + SECONDARY_BATCH_SOURCES]] = True
-            transits = _subset(self.all_transits, in_batch[self.all_transits.source_index])
-            generated, fitted = field_angles_of(self.truth, transits, [self.generating, self.fitting], self.law,
-                                                self.observer)
-            system = self.linear_system(transits, fit_attitude=True)
-            residual = _residual_uas(generated, fitted) - system.apply_attitude(solution.attitude_uas)
-            system.fit_attitude = False
-            batch = solve_simple_iteration(system, residual, 1)
-            solution.source_uas[in_batch] = batch.source_uas[in_batch]
-            solution.solvable[in_batch] = batch.solvable[in_batch]
-            progress("secondaries", min((lo + SECONDARY_BATCH_SOURCES) / secondary.size, 1.0))
-        return solution
-
-    def observe(self, progress=_noop):
-        """Field angles of every transit with the generating model at the true parameters."""
-        return field_angles_of(self.truth, self.transits, [self.generating], self.law, self.observer,
-                               progress=lambda f: progress("observations", f))[0]
-
-    def solve_linear(self, residual_uas, progress=_noop):
-        """PCG or simple iteration on the primaries' system."""
-        solve = solve_pcg if self.config.solver == "pcg" else solve_simple_iteration
-        return solve(self.system, residual_uas, self.config.max_iterations, self.config.tolerance_uas,
-                     progress=lambda f: progress("solve", f))
-
-    def run_linear(self, progress=_noop):
-        """Errors (N, 5) of the linear-mismatch mode: solve J x = (full - truncated prediction at truth).
-
-        The generating model's field angles are kept, so assigning another `fitting` model and calling this
-        again refits the same observations at the cost of the fitting model alone.
-        """
-        tick = time.perf_counter()
-        report = lambda f: progress("observations", f)  # noqa: E731
-        if self.generated is None:  # one pass for both models; later refits reuse the generated data
-            self.generated, fitted = field_angles_of(self.truth, self.transits, [self.generating, self.fitting],
-                                                     self.law, self.observer, progress=report)
-        else:
-            fitted = field_angles_of(self.truth, self.transits, [self.fitting], self.law, self.observer,
-                                     progress=report)[0]
-        generated = self.generated
-        self.timings["observations"] = time.perf_counter() - tick
-        tick = time.perf_counter()
-        solution = self.solve_linear(_residual_uas(generated, fitted), progress)
-        self.timings["solve"] = time.perf_counter() - tick
-        if self.primary_sources is not None:
-            tick = time.perf_counter()
-            solution = self.solve_secondaries(solution, progress)
-            self.timings["secondaries"] = time.perf_counter() - tick
-        return solution.source_uas, solution
-
-    def run_iterative(self, progress=_noop):
-        """Errors (N, 5) from perturbed start values, iterating the non-linear fitting model to convergence."""
-        tick = time.perf_counter()
-        observed = self.observe(progress)
-        self.timings["observations"] = time.perf_counter() - tick
-        tick = time.perf_counter()
-        rng = np.random.default_rng(self.config.seed + 1)
-        current = self.truth.corrected(rng.normal(0.0, ITERATIVE_START_SIGMA_UAS, (len(self.catalog), 5)))
-        attitude_uas = np.zeros((self.splines.n_coefficients, 3))
-        history = []
-        for outer in range(1, ITERATIVE_MAX_OUTER + 1):
-            correction = lambda t, c=attitude_uas * const.UAS: self.splines.evaluate(c, t)  # noqa: E731
-            computed = field_angles_of(current, self.transits, [self.fitting], self.law, self.observer,
-                                       attitude_correction=correction)[0]
-            solution = self.solve_linear(_residual_uas(observed, computed))
-            current = current.corrected(solution.source_uas)
-            attitude_uas = attitude_uas + solution.attitude_uas
-            update = float(max(np.abs(solution.source_uas).max(), np.abs(solution.attitude_uas).max(initial=0.0)))
-            history.append({"iteration": outer, "max_update_uas": update,
-                            "rms_residual_uas": solution.convergence[-1]["rms_residual_uas"]})
-            progress("solve", outer / ITERATIVE_MAX_OUTER)
-            if update < self.config.tolerance_uas:
-                break
-        self.timings["solve"] = time.perf_counter() - tick
-        solution.convergence = history
-        return parameter_errors_uas(current, self.truth), solution
+    def n_obs(self):
+        return np.bincount(self.transits.source_index, minlength=len(self.index))
 
 
 def _subset(transits, mask):
     return replace(transits, **{f.name: getattr(transits, f.name)[mask] for f in fields(transits)})
+
+
+def observe(setup: Setup, index, models=None, differences=True, progress=_noop, stage="transits"):
+    """Transits of the sources `index` and one synthesis pass (each model's angles, or model 0 - model j in
+    uas with `differences`; occultation by model 0; partials). `models` defaults to [generating, fitting]."""
+    models = models or setup.models
+    tick = time.perf_counter()
+    transits = find_transits(setup.law, setup.catalog.subset(index).unit_vectors(), setup.start_jd, setup.end_jd,
+                             progress=lambda f: progress(stage, f))
+    middle = time.perf_counter()
+    syn = synthesise(setup.truth.subset(index), transits, models, setup.law, setup.observer, partials=True,
+                     differences=differences,
+                     progress=lambda f: progress("synthesis" if stage == "transits" else stage, f))
+    visible = ~syn.occulted
+    angles, partials, axes = syn.angles, syn.source_partials, syn.attitude_axes
+    if not visible.all():  # rare: copy only then
+        transits, angles, partials, axes = (_subset(transits, visible), angles[:, visible], partials[visible],
+                                            axes[visible])
+    seconds = {"transits": middle - tick, "synthesis": time.perf_counter() - middle}
+    return Observations(np.asarray(index), transits, angles, partials, axes, int(syn.occulted.sum()), seconds)
+
+
+def linear_system(setup: Setup, obs: Observations, splines: AttitudeSplines, fit_attitude=True):
+    """The design equations of these observations at the true parameters."""
+    return LinearSystem(obs.transits.source_index, obs.source_partials, splines.knot_coordinate(obs.transits.t_jd),
+                        obs.attitude_axes, np.array([1.0, 1.0 / setup.config.sigma_ac_over_al**2]),
+                        len(obs.index), splines.n_intervals, fit_attitude=fit_attitude)
+
+
+def attitude_splines(setup: Setup, n_transits):
+    """The attitude spline basis: the configured knot interval, or the automatic one for n_transits."""
+    knot = setup.config.knot_seconds or automatic_knot_seconds(n_transits, setup.duration_s)
+    return AttitudeSplines(setup.start_jd, setup.end_jd, knot)
+
+
+def solve(setup: Setup, system, residual_uas, progress=_noop, frame=None):
+    """PCG or simple iteration (as configured) on the primaries' system."""
+    method = solve_pcg if setup.config.solver == "pcg" else solve_simple_iteration
+    return method(system, residual_uas, setup.config.max_iterations, setup.config.tolerance_uas,
+                  progress=lambda f: progress("solve", f), frame=frame)
+
+
+def solve_secondaries(setup: Setup, splines, attitude_uas, errors_uas, n_obs, progress=_noop):
+    """Observe and solve the secondary sources in batches with the attitude fixed; fills errors, n_obs.
+
+    Returns (solvable mask of the secondaries, number of observations, number of occulted transits).
+    """
+    solvable = np.zeros(len(setup.secondary), dtype=bool)
+    n_observations = n_occulted = 0
+    for lo in range(0, len(setup.secondary), SECONDARY_BATCH_SOURCES):
+        batch = setup.secondary[lo:lo + SECONDARY_BATCH_SOURCES]
+        obs = observe(setup, batch, stage="secondaries")
+        system = linear_system(setup, obs, splines)
+        residual = obs.angles[0] - system.apply_attitude(attitude_uas)
+        system.fit_attitude = False
+        solution = solve_simple_iteration(system, residual, 1)
+        errors_uas[batch] = solution.source_uas
+        solvable[lo:lo + len(batch)] = solution.solvable
+        n_obs[batch] = obs.n_obs()
+        n_observations += len(obs.transits)
+        n_occulted += obs.n_occulted
+        progress("secondaries", min((lo + len(batch)) / len(setup.secondary), 1.0))
+    return solvable, n_observations, n_occulted
+
+
+def run_iterative(setup: Setup, obs: Observations, system, splines, frame, progress=_noop):
+    """Errors (N, 5) from perturbed start values, iterating the non-linear fitting model to convergence.
+
+    Parameters are kept as corrections (uas) to reference values, so their rounding floor is ~1e-5 uas.
+    """
+    observed = obs.angles[0]
+    fitting = setup.models.select([1])
+    params = setup.truth.subset(obs.index)
+    splines_att = (splines, np.zeros((system.n_coefficients, 3)))
+    delta = np.random.default_rng(setup.config.seed + 1).normal(0.0, ITERATIVE_START_SIGMA_UAS, (len(obs.index), 5))
+    history, solution = [], None
+    for outer in range(1, ITERATIVE_MAX_OUTER + 1):
+        computed = synthesise(params, obs.transits, fitting, setup.law, setup.observer, delta_uas=delta,
+                              attitude=splines_att).angles[0]
+        solution = solve(setup, system, angle_differences_uas(observed, computed), frame=frame)
+        delta = delta + solution.source_uas
+        splines_att = (splines_att[0], splines_att[1] + solution.attitude_uas)
+        update = float(np.abs(frame.restricted(solution.solvable).remove(solution.source_uas)[2][solution.solvable])
+                       .max(initial=0.0)) if frame is not None else float(np.abs(solution.source_uas).max(initial=0.0))
+        history.append({"iteration": outer, "max_update_uas": update,
+                        "rms_residual_uas": solution.convergence[-1]["rms_residual_uas"]})
+        progress("solve", outer / ITERATIVE_MAX_OUTER)
+        if update < setup.config.tolerance_uas:
+            break
+    solution.convergence = history
+    solution.converged = bool(history[-1]["max_update_uas"] < setup.config.tolerance_uas)
+    solution.criterion_value = history[-1]["max_update_uas"]
+    return delta, solution
 
 
 def _versions():
@@ -257,10 +266,11 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
     `remove_frame`; the global parallax zero-point is removed unless `keep_parallax_zero_point`. `extra` holds
     the run's own keys (config, n_observations, convergence, timings_s, ...), merged into the document.
     """
+    started = time.perf_counter()
     run_dir = Path(run_dir)
     ra, dec = catalog.ra_rad[solvable], catalog.dec_rad[solvable]
     if remove_frame:
-        eps, omega, frame_free = fit_frame(ra, dec, errors_uas[solvable])
+        eps, omega, frame_free = Frame(ra, dec).remove(errors_uas[solvable])
     else:
         eps, omega, frame_free = np.zeros(3), np.zeros(3), errors_uas[solvable]
     stats = error_statistics(frame_free, remove_parallax_zero_point=not keep_parallax_zero_point)
@@ -275,38 +285,94 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
     document = {"n_sources": int(np.count_nonzero(solvable)), **stats,
                 "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
                 **(extra or {}), "versions": _versions()}
+    timings = document.get("timings_s")
+    if timings is not None:  # the statistics stage is this function; "total" is the caller's wall time so far
+        timings["statistics"] = round(time.perf_counter() - started, 3)
+        timings["total"] = round(timings.get("total", 0.0) + timings["statistics"], 3)
     (run_dir / "stats.json").write_text(json.dumps(document, indent=1))
     return document
+
+
+class _Clock:
+    """Wall time per stage (s)."""
+
+    def __init__(self):
+        self.timings = {}
+        self._tick = time.perf_counter()
+
+    def lap(self, stage):
+        """Charge the time since the last lap to `stage`."""
+        now = time.perf_counter()
+        self.timings[stage] = round(self.timings.get(stage, 0.0) + now - self._tick, 3)
+        self._tick = now
+
+    def record(self, seconds):
+        """Charge measured times {stage: s} (which together cover the time since the last lap)."""
+        for stage, value in seconds.items():
+            self.timings[stage] = round(self.timings.get(stage, 0.0) + value, 3)
+        self._tick = time.perf_counter()
 
 
 def run_pipeline(config: RunConfig, run_dir, progress=None):
     """Run one experiment and write its folder; returns the stats.json document.
 
-    `progress(stage, fraction)` is called as the stages advance (catalogue, transits, partials, observations,
-    solve, statistics, write).
+    `progress(stage, fraction)` is called as the stages advance (STAGES, in order).
     """
     progress = progress or _noop
     start = time.perf_counter()
-    experiment = Experiment(config, progress)
-    if config.mode == "linear":
-        errors, solution = experiment.run_linear(progress)
-    else:
-        errors, solution = experiment.run_iterative(progress)
+    clock = _Clock()
+    setup = prepare(config, progress)
+    clock.lap("catalogue")
+    n = len(setup.catalog)
+    errors = np.zeros((n, 5))
+    solvable = np.zeros(n, dtype=bool)
+    n_obs = np.zeros(n, dtype=np.int64)
+    attitude_uas, splines, solution = None, None, None
+    n_observations = n_occulted = 0
+    if len(setup.primary):
+        obs = observe(setup, setup.primary, differences=config.mode == "linear", progress=progress)
+        clock.record(obs.seconds)
+        splines = attitude_splines(setup, len(obs.transits))
+        system = linear_system(setup, obs, splines)
+        frame = Frame(setup.catalog.ra_rad[setup.primary], setup.catalog.dec_rad[setup.primary])
+        n_obs[setup.primary] = obs.n_obs()
+        n_observations, n_occulted = len(obs.transits), obs.n_occulted
+        if config.mode == "linear":
+            residual_uas = obs.angles[0]
+            del obs  # the transits are no longer needed: the system holds what the solve reads
+            solution = solve(setup, system, residual_uas, progress, frame)
+            errors[setup.primary] = solution.source_uas
+        else:
+            errors[setup.primary], solution = run_iterative(setup, obs, system, splines, frame, progress)
+            del obs
+        clock.lap("solve")
+        attitude_uas = solution.attitude_uas
+        solvable[setup.primary] = solution.solvable
+        del system
+    if len(setup.secondary):
+        if splines is None:  # attitude fixed to the truth
+            splines = AttitudeSplines(setup.start_jd, setup.end_jd, KNOT_SECONDS_RANGE[1])
+            attitude_uas = np.zeros((splines.n_coefficients, 3))
+        ok, m, occ = solve_secondaries(setup, splines, attitude_uas, errors, n_obs, progress)
+        solvable[setup.secondary] = ok
+        n_observations, n_occulted = n_observations + m, n_occulted + occ
+        clock.lap("secondaries")
     progress("statistics", 0.0)
-    n_obs = np.bincount(experiment.all_transits.source_index, minlength=len(experiment.catalog))
+    convergence = solution.summary(config.tolerance_uas) if solution is not None else {
+        "converged": True, "convergence_criterion": "no attitude: one exact 5x5 solve per source",
+        "criterion_value_uas": 0.0, "tolerance_uas": config.tolerance_uas, "iterations": 1}
     extra = {
         "config": config.model_dump(mode="json"),
-        "n_observations": int(len(experiment.all_transits)),
-        "n_primary_sources": int(len(experiment.catalog) if experiment.primary_sources is None
-                                 else experiment.primary_sources.sum()),
-        "convergence": solution.convergence,
-        "knot_seconds": experiment.knot_seconds,
-        "n_occulted_transits": experiment.n_occulted,
-        "timings_s": {k: round(v, 3) for k, v in experiment.timings.items()},
+        "n_observations": int(n_observations),
+        "n_primary_sources": int(len(setup.primary)),
+        **convergence,
+        "convergence": solution.convergence if solution is not None else [],
+        "knot_seconds": splines.knot_seconds if len(setup.primary) else None,
+        "n_occulted_transits": int(n_occulted),
+        "timings_s": {**clock.timings, "total": round(time.perf_counter() - start, 3)},
     }
-    extra["timings_s"]["total"] = round(time.perf_counter() - start, 3)
     progress("write", 0.0)
-    document = write_run(run_dir, experiment.catalog, errors, solution.solvable, n_obs,
+    document = write_run(run_dir, setup.catalog, errors, solvable, n_obs,
                          keep_parallax_zero_point=config.keep_parallax_zero_point, extra=extra)
     progress("done", 1.0)
     return document

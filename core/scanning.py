@@ -333,8 +333,9 @@ def field_angles(attitude, u_icrs, fov, *, basic_angle_rad=BASIC_ANGLE_RAD):
 
 
 def wrap_pi(angle_rad):
-    """Angles wrapped to (-pi, pi] (rad)."""
-    return np.pi - np.remainder(np.pi - angle_rad, 2 * np.pi)
+    """Angles wrapped to (-pi, pi] (rad); angles already inside are returned exactly (no rounding at 1e-16 rad)."""
+    wrapped = angle_rad - 2 * np.pi * np.round(np.asarray(angle_rad) / (2 * np.pi))
+    return np.where(wrapped <= -np.pi, wrapped + 2 * np.pi, wrapped)
 
 
 def scan_direction(attitude, u_icrs):

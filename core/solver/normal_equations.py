@@ -2,138 +2,238 @@
 
 Observations are rows of two angles (AL, AC) with weights w = (1, (sigma_AL/sigma_AC)^2). Unknowns: 5 per
 source, then 3 per attitude spline coefficient (index 3 n + axis). The operators never form J: compiled
-single-pass loops gather with the source and spline indices and scatter into the unknowns (a serial loop
-over observations in numba is ~20x faster than numpy gathers plus np.bincount scatters; bench/solve.py).
+single-pass loops gather with the source and spline indices and scatter into the unknowns. Every loop runs on
+all cores (numba `prange`): gathers write one row per observation; scatters give each thread a contiguous
+range of observations and its own accumulator, summed at the end, so the result does not depend on the
+scheduling
+(the number of parts is passed in from Python: a compiled get_num_threads() call could not be cached).
 """
 
 from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded
+from numba import njit, prange
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
+
+from core.solver.splines import basis_nb
 
 ATTITUDE_BANDWIDTH = 11  # 4 consecutive coefficients x 3 axes = 12 unknowns per observation
+# A source whose 5x5 normal matrix has a larger condition number is not solvable (too few or degenerate data).
+CONDITION_LIMIT = 1e12
 
 
-@numba.njit(cache=True, nogil=True)
-def _apply(src, a_src, first, w_spl, axes, x_src, x_att, fit_attitude):
-    m = src.shape[0]
-    out = np.zeros((m, 2))
-    for i in range(m):
-        s = src[i]
-        for r in range(2):
-            acc = 0.0
-            for k in range(5):
-                acc += a_src[i, r, k] * x_src[s, k]
-            if fit_attitude:
-                for j in range(4):
-                    n = first[i] + j
-                    acc += w_spl[i, j] * (axes[i, r, 0] * x_att[n, 0] + axes[i, r, 1] * x_att[n, 1]
-                                          + axes[i, r, 2] * x_att[n, 2])
-            out[i, r] = acc
+class SingularSystemError(ValueError):
+    """The attitude normal equations are singular: some knot intervals have too few observations."""
+
+
+@njit(cache=True, inline="always")
+def _attitude_row(axes, i, r, out):
+    """d(angle r)/d(theta) of observation i from its compact axes (cos phi, sin phi, tan zeta)."""
+    cp, sp, tz = axes[i, 0], axes[i, 1], axes[i, 2]
+    if r == 0:
+        out[0], out[1], out[2] = tz * cp, tz * sp, -1.0
+    else:
+        out[0], out[1], out[2] = -sp, cp, 0.0
+
+
+@njit(cache=True)
+def _ranges(m, parts):
+    edges = np.empty(parts + 1, np.int64)
+    for p in range(parts + 1):
+        edges[p] = (m * p) // parts
+    return edges
+
+
+@njit(cache=True, parallel=True)
+def _sum_parts(parts_array):
+    out = np.zeros(parts_array.shape[1:])
+    for n in prange(parts_array.shape[1]):
+        for p in range(parts_array.shape[0]):
+            out[n] += parts_array[p, n]
     return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _scatter(src, a_src, first, w_spl, axes, row_w, y, n_src, n_coef, fit_attitude):
-    g_src = np.zeros((n_src, 5))
-    g_att = np.zeros((n_coef, 3))
-    for i in range(src.shape[0]):
-        s = src[i]
-        for r in range(2):
-            wy = row_w[r] * y[i, r]
-            if wy == 0.0:
-                continue
-            for k in range(5):
-                g_src[s, k] += a_src[i, r, k] * wy
-            if fit_attitude:
-                for j in range(4):
-                    n = first[i] + j
-                    wj = w_spl[i, j] * wy
+@njit(cache=True, parallel=True)
+def _apply(src, a_src, knot_u, n_int, axes, x_src, x_att, use_sources, use_attitude):
+    m = src.shape[0]
+    out = np.empty((m, 2))
+    for block in prange((m + 1023) // 1024):
+        row = np.empty(3)
+        for i in range(block * 1024, min(block * 1024 + 1024, m)):
+            s = src[i]
+            f, w0, w1, w2, w3 = basis_nb(knot_u[i], n_int)
+            for r in range(2):
+                acc = 0.0
+                if use_sources:
+                    for k in range(5):
+                        acc += a_src[i, r, k] * x_src[s, k]
+                if use_attitude:
+                    _attitude_row(axes, i, r, row)
                     for c in range(3):
-                        g_att[n, c] += axes[i, r, c] * wj
-    return g_src, g_att
+                        acc += row[c] * (w0 * x_att[f, c] + w1 * x_att[f + 1, c] + w2 * x_att[f + 2, c]
+                                         + w3 * x_att[f + 3, c])
+                out[i, r] = acc
+    return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _source_blocks(src, a_src, row_w, n_src):
-    blocks = np.zeros((n_src, 5, 5))
-    for i in range(src.shape[0]):
-        s = src[i]
-        for r in range(2):
-            for a in range(5):
-                wa = row_w[r] * a_src[i, r, a]
-                for b in range(5):
-                    blocks[s, a, b] += wa * a_src[i, r, b]
-    return blocks
+@njit(cache=True, parallel=True)
+def _scatter(src, a_src, knot_u, n_int, axes, row_w, y, x_src, x_att, product, n_src, n_coef, use_attitude, parts):
+    """J^T W y for k right-hand sides y (k, M, 2), or with `product` J^T W J x for k vectors x_src (k, n_src, 5),
+    x_att (k, n_coef, 3), computed row by row without storing J x. Returns (k, n_src, 5), (k, n_coef, 3)."""
+    k_vec = x_src.shape[0] if product else y.shape[0]
+    edges = _ranges(src.shape[0], parts)
+    g_src = np.zeros((parts, k_vec, n_src, 5))
+    g_att = np.zeros((parts, k_vec, n_coef if use_attitude else 0, 3))
+    for p in prange(parts):
+        row = np.empty(3)
+        for i in range(edges[p], edges[p + 1]):
+            s = src[i]
+            f, w0, w1, w2, w3 = basis_nb(knot_u[i], n_int)
+            for r in range(2):
+                if use_attitude:
+                    _attitude_row(axes, i, r, row)
+                for v in range(k_vec):
+                    if product:
+                        acc = 0.0
+                        for k in range(5):
+                            acc += a_src[i, r, k] * x_src[v, s, k]
+                        if use_attitude:
+                            for c in range(3):
+                                acc += row[c] * (w0 * x_att[v, f, c] + w1 * x_att[v, f + 1, c]
+                                                 + w2 * x_att[v, f + 2, c] + w3 * x_att[v, f + 3, c])
+                        wy = row_w[r] * acc
+                    else:
+                        wy = row_w[r] * y[v, i, r]
+                    if wy == 0.0:
+                        continue
+                    for k in range(5):
+                        g_src[p, v, s, k] += a_src[i, r, k] * wy
+                    if use_attitude:
+                        for c in range(3):
+                            rc = row[c] * wy
+                            g_att[p, v, f, c] += w0 * rc
+                            g_att[p, v, f + 1, c] += w1 * rc
+                            g_att[p, v, f + 2, c] += w2 * rc
+                            g_att[p, v, f + 3, c] += w3 * rc
+    return _sum_parts(g_src), _sum_parts(g_att)
 
 
-@numba.njit(cache=True, nogil=True)
-def _attitude_band(first, w_spl, axes, row_w, n_coef, u):
-    band = np.zeros((u + 1, 3 * n_coef))
-    local = np.empty((2, 12))
-    for i in range(first.shape[0]):
-        for r in range(2):
-            for j in range(4):
+@njit(cache=True, parallel=True)
+def _source_blocks(src, a_src, row_w, n_src, parts):
+    edges = _ranges(src.shape[0], parts)
+    blocks = np.zeros((parts, n_src, 5, 5))
+    for p in prange(parts):
+        for i in range(edges[p], edges[p + 1]):
+            s = src[i]
+            for r in range(2):
+                for a in range(5):
+                    wa = row_w[r] * a_src[i, r, a]
+                    for b in range(5):
+                        blocks[p, s, a, b] += wa * a_src[i, r, b]
+    return _sum_parts(blocks)
+
+
+@njit(cache=True, parallel=True)
+def _attitude_band(knot_u, n_int, axes, row_w, n_coef, u, parts):
+    edges = _ranges(knot_u.shape[0], parts)
+    band = np.zeros((parts, 3 * n_coef, u + 1))  # per thread, band[p, col, u + row - col]
+    for p in prange(parts):
+        local = np.empty((2, 12))
+        row = np.empty(3)
+        for i in range(edges[p], edges[p + 1]):
+            f, w0, w1, w2, w3 = basis_nb(knot_u[i], n_int)
+            for r in range(2):
+                _attitude_row(axes, i, r, row)
                 for c in range(3):
-                    local[r, 3 * j + c] = w_spl[i, j] * axes[i, r, c]
-        col0 = 3 * first[i]
-        for p in range(12):
-            for q in range(p, 12):
-                v = row_w[0] * local[0, p] * local[0, q] + row_w[1] * local[1, p] * local[1, q]
-                band[u + p - q, col0 + q] += v
-    return band
+                    local[r, c], local[r, 3 + c], local[r, 6 + c], local[r, 9 + c] = (
+                        w0 * row[c], w1 * row[c], w2 * row[c], w3 * row[c])
+            col0 = 3 * f
+            for q in range(12):
+                for pp in range(q + 1):
+                    v = row_w[0] * local[0, pp] * local[0, q] + row_w[1] * local[1, pp] * local[1, q]
+                    band[p, col0 + q, u + pp - q] += v
+    return _sum_parts(band).T.copy()
+
+
+_NONE_SRC = np.zeros((0, 5))
+_NONE_ATT = np.zeros((0, 3))
+_NONE_Y = np.zeros((0, 0, 2))
+_NONE_SRC_K = np.zeros((0, 0, 5))
+_NONE_ATT_K = np.zeros((0, 0, 3))
 
 
 @dataclass
 class LinearSystem:
+    """Design equations of M observations: J x = B x_s + A x_a with compact rows.
+
+    source_partials (M, 2, 5); knot_u (M,): the spline knot coordinate of each observation (see
+    AttitudeSplines.knot_coordinate); attitude_axes (M, 3): (cos phi, sin phi, tan zeta), from which the
+    attitude rows (tan zeta cos phi, tan zeta sin phi, -1) (AL) and (-sin phi, cos phi, 0) (AC) follow.
+    """
+
     source_index: np.ndarray  # int32 (M,)
     source_partials: np.ndarray  # (M, 2, 5)
-    spline_first: np.ndarray  # int32 (M,)
-    spline_weights: np.ndarray  # (M, 4)
-    attitude_axes: np.ndarray  # (M, 2, 3)
+    knot_u: np.ndarray  # float64 (M,)
+    attitude_axes: np.ndarray  # (M, 3)
     row_weights: np.ndarray  # (2,) weights of the AL and AC rows
     n_sources: int
-    n_coefficients: int
+    n_intervals: int
     fit_attitude: bool = True
+
+    @property
+    def n_coefficients(self):
+        return self.n_intervals + 3
+
+    def _gather(self, x_src, x_att, use_sources, use_attitude):
+        return _apply(self.source_index, self.source_partials, self.knot_u, self.n_intervals, self.attitude_axes,
+                      _NONE_SRC if x_src is None else x_src, _NONE_ATT if x_att is None else x_att,
+                      use_sources, use_attitude)
 
     def apply(self, x_src, x_att):
         """J x = B x_s + A x_a, (M, 2); the attitude part only when it is fitted."""
-        return _apply(self.source_index, self.source_partials, self.spline_first, self.spline_weights,
-                      self.attitude_axes, x_src, x_att, self.fit_attitude)
+        return self._gather(x_src, x_att, True, self.fit_attitude)
 
     def apply_sources(self, x_src):
         """B x_s, (M, 2)."""
-        return _apply(self.source_index, self.source_partials, self.spline_first, self.spline_weights,
-                      self.attitude_axes, x_src, np.zeros((self.n_coefficients, 3)), False)
+        return self._gather(x_src, None, True, False)
 
     def apply_attitude(self, x_att):
         """A x_a, (M, 2) for coefficients (n_coefficients, 3)."""
-        return self.apply(np.zeros((self.n_sources, 5)), x_att) if self.fit_attitude else np.zeros(
-            (len(self.source_index), 2))
+        return self._gather(None, x_att, False, True)
 
     def scatter(self, y):
-        """(B^T W y (n_sources, 5), A^T W y (n_coefficients, 3))."""
-        return _scatter(self.source_index, self.source_partials, self.spline_first, self.spline_weights,
-                        self.attitude_axes, self.row_weights, y, self.n_sources, self.n_coefficients,
-                        self.fit_attitude)
+        """(B^T W y (n_sources, 5), A^T W y (n_coefficients, 3), or (0, 3) when the attitude is not fitted)."""
+        g_src, g_att = _scatter(self.source_index, self.source_partials, self.knot_u, self.n_intervals,
+                                self.attitude_axes, self.row_weights, y[None], _NONE_SRC_K, _NONE_ATT_K, False,
+                                self.n_sources, self.n_coefficients, self.fit_attitude, numba.get_num_threads())
+        return g_src[0], g_att[0]
 
-    def scatter_sources(self, y):
-        """B^T W y, (n_sources, 5)."""
-        return self.scatter(y)[0]
+    def normal_products(self, x_src, x_att):
+        """J^T W J x for k vectors at once (x_src (k, n_sources, 5), x_att (k, n_coefficients, 3)), in one pass
+        over the observations (J x is never stored); returns arrays of the same shapes."""
+        return _scatter(self.source_index, self.source_partials, self.knot_u, self.n_intervals, self.attitude_axes,
+                        self.row_weights, _NONE_Y, np.ascontiguousarray(x_src), np.ascontiguousarray(x_att), True,
+                        self.n_sources, self.n_coefficients, self.fit_attitude, numba.get_num_threads())
 
-    def scatter_attitude(self, y):
-        """A^T W y, (n_coefficients, 3)."""
-        return self.scatter(y)[1]
+    def normal_product(self, x_src, x_att):
+        """J^T W J x for one vector: (sources (n_sources, 5), attitude (n_coefficients, 3))."""
+        g_src, g_att = self.normal_products(x_src[None], x_att[None])
+        return g_src[0], g_att[0]
+
+    def weighted_square(self, y):
+        """y^T W y over all rows."""
+        return float(np.sum(y * y * self.row_weights))
 
     def source_blocks(self):
         """Per-source normal matrices B_i^T W B_i, (n_sources, 5, 5)."""
-        return _source_blocks(self.source_index, self.source_partials, self.row_weights, self.n_sources)
+        return _source_blocks(self.source_index, self.source_partials, self.row_weights, self.n_sources,
+                              numba.get_num_threads())
 
     def attitude_band(self):
         """A^T W A in LAPACK upper banded storage, (ATTITUDE_BANDWIDTH + 1, 3 n_coefficients)."""
-        return _attitude_band(self.spline_first, self.spline_weights, self.attitude_axes, self.row_weights,
-                              self.n_coefficients, ATTITUDE_BANDWIDTH)
+        return _attitude_band(self.knot_u, self.n_intervals, self.attitude_axes, self.row_weights,
+                              self.n_coefficients, ATTITUDE_BANDWIDTH, numba.get_num_threads())
 
 
 class BlockPreconditioner:
@@ -142,10 +242,18 @@ class BlockPreconditioner:
     def __init__(self, system):
         self.system = system
         blocks = system.source_blocks()
-        self.solvable = np.linalg.cond(blocks) < 1e12
+        eigenvalues = np.linalg.eigvalsh(blocks)  # ascending; the 2-norm condition number of an SPD block
+        self.solvable = (eigenvalues[:, 0] > 0) & (eigenvalues[:, -1] < CONDITION_LIMIT * eigenvalues[:, 0])
         blocks[~self.solvable] = np.eye(5)
         self.source_inverse = np.linalg.inv(blocks)
-        self.attitude_factor = cholesky_banded(system.attitude_band(), lower=False) if system.fit_attitude else None
+        self.attitude_factor = None
+        if system.fit_attitude:
+            try:
+                self.attitude_factor = cholesky_banded(system.attitude_band(), lower=False)
+            except LinAlgError:
+                raise SingularSystemError(
+                    "the attitude cannot be determined: some attitude knot intervals have too few observations; "
+                    "use more sources, a longer period or a longer knot_seconds") from None
 
     def solve_sources(self, rhs):
         out = np.einsum("nab,nb->na", self.source_inverse, rhs)

@@ -17,8 +17,9 @@ from core.config import ExtraDeflector, RunConfig
 from core.grem import Deflector, coordinate_direction, direction_partials, normal_triad, ra_dec, unit
 from core.grem.source import time_since_epoch_yr
 from core.observations import SourceParameters
-from core.pipeline import Experiment, generating_model
+from core.pipeline import attitude_splines, generating_model, linear_system, observe, prepare
 from core.scanning import ScanningLaw
+from core.solver import solve_simple_iteration
 from core.time import iso_to_jd
 from core.transits import find_transits
 
@@ -96,16 +97,18 @@ def close_approach_catalog(tmp_path_factory, jupiter, observer):
     return path
 
 
-def test_close_jupiter_approach_matches_the_fixed_attitude_solve(close_approach_catalog, jupiter):
+def test_close_jupiter_approach_matches_the_fixed_attitude_solve(close_approach_catalog, jupiter, observer):
     # AL only, as the analytic model: the solve's AC weight (sigma_AL/sigma_AC)^2 made negligible
-    ex = Experiment(RunConfig(sources=301, catalog=str(close_approach_catalog), missing=["jupiter"],
+    setup = prepare(RunConfig(sources=301, catalog=str(close_approach_catalog), missing=["jupiter"],
                               fix_attitude=True, sigma_ac_over_al=1e3, start=START, end=END))
-    full, _ = ex.run_linear()
-    tr = ex.transits
-    monopole = analytic_errors(ex.truth, tr.source_index, tr.t_jd, tr.theta_rad, jupiter, ex.observer)
-    with_j2 = analytic_errors(ex.truth, tr.source_index, tr.t_jd, tr.theta_rad, jupiter, ex.observer,
-                              quadrupole=True)
-    i = int(np.flatnonzero(ex.catalog.source_id == 10**12)[0])
+    everyone = setup.secondary  # with the attitude fixed, every source is solved on its own
+    obs = observe(setup, everyone)
+    system = linear_system(setup, obs, attitude_splines(setup, len(obs.transits)), fit_attitude=False)
+    full = solve_simple_iteration(system, obs.angles[0], 1).source_uas
+    tr, truth = obs.transits, setup.truth.subset(everyone)
+    monopole = analytic_errors(truth, tr.source_index, tr.t_jd, tr.theta_rad, jupiter, observer)
+    with_j2 = analytic_errors(truth, tr.source_index, tr.t_jd, tr.theta_rad, jupiter, observer, quadrupole=True)
+    i = int(np.flatnonzero(setup.catalog.source_id[everyone] == 10**12)[0])
     assert np.abs(full[i]).min() > 1000.0  # uas, uas/yr: strongly affected
     np.testing.assert_allclose(monopole.errors_uas[i], full[i], rtol=0.05)
     # the J2 Jupiter takes with it out of the solve is the ~1 % left
