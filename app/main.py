@@ -7,10 +7,12 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from app import __version__
-from app.api.middleware import BodySizeLimit
+from app.api.middleware import BodySizeLimit, HostAndOriginCheck
 from app.api.problems import install_problem_handlers
 from app.api.routes import api_router
+from app.dashboard.collect import IN_PROCESS_HOST
 from app.dashboard.server import mount_dashboard
+from app.jobs.lock import DataDirLock
 from app.jobs.store import RunStore
 from app.jobs.workers import RESTART_REASON, JobManager
 from app.services.runs import RunService
@@ -18,22 +20,25 @@ from app.settings import Settings
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """Build the app; its lifespan recovers interrupted runs, lists precomputed ones and runs the job manager."""
+    """Build the app; its lifespan locks the data folder (DataDirLocked if another server holds it), then
+    recovers interrupted runs, lists precomputed ones and runs the job manager."""
     settings = settings or Settings()
     store = RunStore(settings.db_path)
-    manager = JobManager(store, settings.runs_dir, settings.max_concurrent_jobs, threads=settings.workers)
+    manager = JobManager(store, settings.runs_dir, settings.max_concurrent_jobs, threads=settings.workers,
+                         time_limit_s=settings.run_time_limit_s)
     service = RunService(settings, store, manager)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        store.initialize()
-        store.recover_interrupted(requeue=settings.requeue_interrupted, reason=RESTART_REASON)
-        service.sync_precomputed()
-        manager.start()
-        try:
-            yield
-        finally:
-            await asyncio.to_thread(manager.stop, settings.requeue_interrupted)
+        with DataDirLock(settings.data_dir):  # before any recovery: never fail another server's live runs
+            store.initialize()
+            store.recover_interrupted(requeue=settings.requeue_interrupted, reason=RESTART_REASON)
+            service.sync_precomputed()
+            manager.start()
+            try:
+                yield
+            finally:
+                await asyncio.to_thread(manager.stop, settings.requeue_interrupted)
 
     app = FastAPI(
         title="gaiarel",
@@ -52,4 +57,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["Authorization", "Content-Type"],
         )
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(HostAndOriginCheck, trusted_hosts=settings.trusted_hosts,
+                       allowed_origins=settings.cors_origins, always_trusted=(IN_PROCESS_HOST,))
     return app

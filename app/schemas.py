@@ -106,6 +106,8 @@ class Stats(BaseModel):
     E_percent_raw: list[float | None] | None = None
     max_abs_error_raw: float | None = None
     parallax_zero_point_uas: float | None = None
+    parallax_zero_point_removed: bool | None = Field(None, description="whether the zero-point was removed")
+    parallax_zero_point_note: str | None = Field(None, description="why it was (or was not) removed")
     frame: dict[str, Any] | None = None
     parameters: dict[str, ParameterStats] | None = None
     histograms: dict[str, Any] | None = None
@@ -220,6 +222,20 @@ class LimbRow(BaseModel):
 
 
 # --- health ----------------------------------------------------------------------------------------------
+
+class Limits(BaseModel):
+    """The service's limits (GAIAREL_* settings): a run or a track beyond any of them is refused with a 422
+    naming the field and the limit; a full queue answers 429. Option ranges are in the RunCreate schema."""
+
+    max_sources: int
+    max_observations: float = Field(description="estimated observations of a run (about 18 per source-year)")
+    max_memory_gib: float = Field(description="estimated peak memory of a run's worker")
+    max_iterations: int
+    max_span_years: float
+    run_time_limit_s: float = Field(description="a run computing longer ends failed")
+    max_queued_runs: int
+    max_track_samples: int = Field(description="time samples x bodies of /api/track and /api/encounter")
+
 
 class Health(BaseModel):
     """Liveness and the number of runs in each status."""

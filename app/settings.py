@@ -9,6 +9,11 @@ from typing import Annotated
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from core.cost import DAYS_PER_YEAR, CostLimits
+
+# Host names served when GAIAREL_TRUSTED_HOSTS is not set: the loopback names (DNS rebinding protection).
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1", "[::1]")
+
 # <repo>/static/runs, found relative to this package (a source checkout or an editable install).
 PACKAGED_STATIC_RUNS_DIR = Path(__file__).resolve().parents[1] / "static" / "runs"
 
@@ -32,7 +37,23 @@ class Settings(BaseSettings):
     data_dir: Path = Field(default_factory=default_data_dir, description="runs/<id>/ artefacts and the job database")
     database_path: Path | None = Field(None, description="SQLite job store; default DATA_DIR/jobs.sqlite3")
     api_token: SecretStr | None = Field(None, description="if set, POST and DELETE need 'Authorization: Bearer TOKEN'")
-    max_sources: int = Field(1_000_000, gt=0, description="largest `sources` a submitted run may ask for")
+    max_sources: int = Field(200_000, gt=0, description="largest `sources` a submitted run may ask for")
+    max_observations: float = Field(2e7, gt=0, description="largest estimated number of observations of a run "
+                                    "(about 18 per source and year)")
+    max_memory_gib: float = Field(8.0, gt=0, description="largest estimated peak memory of a run's worker, GiB")
+    max_iterations: int = Field(1_000, ge=1, le=10_000, description="largest solver iteration limit of a run")
+    max_span_years: float = Field(20.0, gt=0, le=154, description="longest observing period of a run, years")
+    run_time_limit_s: float = Field(3_600.0, gt=0, description="wall-time limit of one run; past it the run "
+                                    "ends failed and its worker is stopped")
+    max_queued_runs: int = Field(20, ge=1, description="runs waiting to start; a submission beyond is refused "
+                                 "with 429 and Retry-After")
+    max_track_samples: int = Field(40_000, ge=1_000, description="largest /api/track or /api/encounter "
+                                   "response: time samples x bodies")
+    retry_after_s: int = Field(60, ge=1, description="the Retry-After of a 429 (queue full)")
+    trusted_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=lambda: list(LOOPBACK_HOSTS), description="Host header values served (others: 400), "
+        "comma-separated or JSON; '*' serves any; the dashboard's websocket also needs its Origin among them "
+        "(or in CORS_ORIGINS)")
     max_concurrent_jobs: int = Field(1, ge=1, description="worker processes computing at once; others queue")
     workers: int | None = Field(None, ge=1, description="numerical threads per worker process; default: library's")
     requeue_interrupted: bool = Field(False, description="re-queue runs interrupted by a restart instead of failing")
@@ -42,13 +63,20 @@ class Settings(BaseSettings):
     static_runs_dir: Path = Field(PACKAGED_STATIC_RUNS_DIR, description="precomputed runs: <dir>/<name>/stats.json")
     max_body_bytes: int = Field(64 * 1024, gt=0, description="largest accepted request body (413 above)")
 
-    @field_validator("cors_origins", mode="before")
+    @field_validator("cors_origins", "trusted_hosts", mode="before")
     @classmethod
     def _split_origins(cls, value):
         if isinstance(value, str):
             text = value.strip()
             return json.loads(text) if text.startswith("[") else [o.strip() for o in text.split(",") if o.strip()]
         return value
+
+    @property
+    def cost_limits(self) -> CostLimits:
+        """The cost limits every submitted run is validated against (core.cost)."""
+        return CostLimits(max_sources=self.max_sources, max_observations=self.max_observations,
+                          max_memory_bytes=self.max_memory_gib * 2**30, max_iterations=self.max_iterations,
+                          max_span_days=self.max_span_years * DAYS_PER_YEAR)
 
     @property
     def db_path(self) -> Path:

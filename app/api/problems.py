@@ -14,9 +14,13 @@ PROBLEM_MEDIA_TYPE = "application/problem+json"
 
 # For `responses=` of routers; `install_problem_handlers` files their schema under application/problem+json.
 PROBLEM_RESPONSES = {
-    status: {"model": Problem, "description": HTTPStatus(status).phrase} for status in (404, 409, 413, 422)
+    status: {"model": Problem, "description": HTTPStatus(status).phrase} for status in (400, 404, 409, 413, 422)
 }
 AUTH_RESPONSES = {401: {"model": Problem, "description": HTTPStatus(401).phrase}}
+QUEUE_RESPONSES = {429: {
+    "model": Problem, "description": "the run queue is full (GAIAREL_MAX_QUEUED_RUNS); retry after Retry-After s",
+    "headers": {"Retry-After": {"description": "seconds to wait", "schema": {"type": "integer"}}},
+}}
 
 
 def problem_response(
@@ -47,8 +51,8 @@ async def _on_validation_error(request: Request, exc: RequestValidationError) ->
 async def _on_service_error(request: Request, exc: ServiceError) -> JSONResponse:
     errors = None
     if isinstance(exc, InvalidInput):
-        errors = [ProblemField(loc=list(exc.loc), msg=exc.detail, type="value_error")]
-    return problem_response(request, exc.status, exc.detail, errors)
+        errors = [ProblemField(loc=list(loc), msg=msg, type="value_error") for loc, msg in exc.fields]
+    return problem_response(request, exc.status, exc.detail, errors, headers=exc.headers)
 
 
 async def _on_http_error(request: Request, exc: HTTPException) -> JSONResponse:

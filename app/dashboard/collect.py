@@ -7,8 +7,10 @@ socket and without blocking the event loop the Panel sessions share with the API
 
 import httpx
 
-# The base URL of in-process requests (never resolved: the ASGI transport calls the app directly).
-IN_PROCESS_URL = "http://gaiarel.internal"
+# The base URL of in-process requests (never resolved: the ASGI transport calls the app directly). The
+# reserved .internal name has no public DNS, so no foreign page can reach the server under it.
+IN_PROCESS_HOST = "gaiarel.internal"
+IN_PROCESS_URL = f"http://{IN_PROCESS_HOST}"
 RUNS_PAGE_LIMIT = 1000
 
 

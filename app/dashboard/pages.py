@@ -234,6 +234,14 @@ class RunForm(param.Parameterized):
                          self.launch, self.message, width=320)
 
 
+def zero_point_text(stats: dict) -> str:
+    """The parallax zero-point line of a run: its value, and whether it was removed and why (when recorded)."""
+    value = stats.get("parallax_zero_point_uas")
+    text = f"parallax zero-point {value:.4f} µas" if isinstance(value, int | float) else "parallax zero-point n/a"
+    note = stats.get("parallax_zero_point_note")
+    return f"{text} ({note})" if note else text
+
+
 def _deflectors_text(deflectors: list[dict]) -> str:
     return "".join(f"; extra deflector {d['mass_mjup']:g} M_J at ({d['x_au']:g}, {d['y_au']:g}, {d['z_au']:g}) au"
                    for d in deflectors)
@@ -322,7 +330,7 @@ class ResultsPage(param.Parameterized):
             f"{_deflectors_text(config.get('extra_deflectors') or [])}; "
             f"period {config.get('start', '?')} .. {config.get('end', '?')}\n\n"
             f"**max |error| = {stats['max_abs_error']:.4f} µas** (raw {stats.get('max_abs_error_raw', float('nan')):.4f}); "
-            f"parallax zero-point {stats.get('parallax_zero_point_uas', float('nan')):.4f} µas")
+            f"{zero_point_text(stats)}")
         self.links.object = "Download: " + " · ".join(
             f"[{label}]({url})" for label, url in download_links(self.run, MAP_PARAMETERS))
         self.table.object = plots.e_percent_table(stats)

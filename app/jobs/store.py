@@ -127,9 +127,13 @@ class RunStore:
         with self._connect() as conn:
             return conn.execute("PRAGMA journal_mode").fetchone()[0]
 
-    def add(self, run_id: str, config: dict) -> RunRecord:
-        """Insert a new queued run."""
-        with self._connect() as conn:
+    def add(self, run_id: str, config: dict, max_queued: int | None = None) -> RunRecord | None:
+        """Insert a new queued run; None (nothing inserted) if max_queued runs are already queued."""
+        with self._transaction() as conn:
+            if max_queued is not None and (
+                conn.execute("SELECT count(*) FROM runs WHERE status = 'queued'").fetchone()[0] >= max_queued
+            ):
+                return None
             conn.execute(
                 "INSERT INTO runs (id, config, status, created_at) VALUES (?, ?, 'queued', ?)",
                 (run_id, json.dumps(config), utc_now()),

@@ -2,8 +2,10 @@
 
 The server's event loop never computes. `JobManager` claims queued runs from the store (at most
 `max_concurrent_jobs` at once), starts `run_job` in a fresh process for each, terminates a process when
-its run is cancelled, and fails a run whose process dies without recording a result. A worker exits on
-its own if the server process dies, so a killed server leaves no orphan computing.
+its run is cancelled or runs past the wall-time limit (the run then ends failed with that reason), and
+fails a run whose process dies without recording a result. A worker exits on its own if the server
+process dies, so a killed server leaves no orphan computing. Core's errors (ValueError, among them
+core.solver.SingularSystemError, whose message says what to change) end the run failed with their message.
 """
 
 import logging
@@ -23,6 +25,7 @@ log = logging.getLogger(__name__)
 SUPERVISE_INTERVAL_S = 0.25
 PROGRESS_INTERVAL_S = 0.2
 RESTART_REASON = "interrupted by server restart"
+UNSOLVABLE_HINT = ("use more sources, a longer period (start..end), a longer knot_seconds, or fix_attitude")
 SHUTDOWN_REASON = "interrupted by server shutdown"
 THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 # The stages core.pipeline.run_pipeline reports, in order, each with a fraction 0..1 of its own.
@@ -57,6 +60,20 @@ def _exit_with_parent() -> None:
         threading.Thread(target=lambda: (parent.join(), os._exit(3)), daemon=True).start()
 
 
+def failure_message(exc: BaseException) -> str:
+    """The `error` of a failed run: core's own message for its errors, never a bare LinAlgError."""
+    from numpy.linalg import LinAlgError
+
+    message = " ".join(str(exc).split())
+    if isinstance(exc, LinAlgError):  # a singular system that core did not diagnose itself
+        return f"the system of equations could not be solved ({message or 'singular'}); {UNSOLVABLE_HINT}"
+    if isinstance(exc, MemoryError):
+        return "the worker ran out of memory; use fewer sources, a shorter period or a longer knot_seconds"
+    if isinstance(exc, ValueError) and message:  # core's field-named errors (SingularSystemError among them)
+        return message
+    return f"{type(exc).__name__}: {message or 'no message'}"
+
+
 def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict) -> None:
     """Process entry point: run the pipeline for one run and record done or failed in the store."""
     _exit_with_parent()
@@ -69,8 +86,7 @@ def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict) -
         run_pipeline(RunConfig.model_validate(config), Path(run_dir), _ProgressReporter(store, run_id, lease))
     except Exception as exc:
         traceback.print_exc()
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        store.finish(run_id, lease, "failed", error=f"{type(exc).__name__}: {message}"[:2000])
+        store.finish(run_id, lease, "failed", error=failure_message(exc)[:2000])
     else:
         store.finish(run_id, lease, "done")
 
@@ -78,10 +94,12 @@ def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict) -
 class JobManager:
     """Starts queued runs in worker processes, at most max_concurrent of them at once."""
 
-    def __init__(self, store: RunStore, runs_dir: Path, max_concurrent: int, threads: int | None = None):
+    def __init__(self, store: RunStore, runs_dir: Path, max_concurrent: int, threads: int | None = None,
+                 time_limit_s: float | None = None):
         self.store, self.runs_dir, self.max_concurrent, self.threads = store, runs_dir, max_concurrent, threads
+        self.time_limit_s = time_limit_s
         self._context = multiprocessing.get_context("spawn")
-        self._processes: dict[str, tuple[BaseProcess, str]] = {}
+        self._processes: dict[str, tuple[BaseProcess, str, float]] = {}
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stopping = threading.Event()
@@ -101,7 +119,7 @@ class JobManager:
         if self._thread is not None:
             self._thread.join()
         with self._lock:
-            for process, _ in self._processes.values():
+            for process, _, _ in self._processes.values():
                 _terminate(process)
             self._processes.clear()
         self.store.recover_interrupted(requeue=requeue, reason=SHUTDOWN_REASON)
@@ -124,6 +142,7 @@ class JobManager:
             try:
                 with self._lock:
                     self._reap()
+                    self._enforce_time_limit()
                     self._fill()
             except Exception:  # keep supervising through a transient store error (e.g. a locked database)
                 log.exception("job supervisor")
@@ -131,12 +150,26 @@ class JobManager:
             self._wake.clear()
 
     def _reap(self) -> None:
-        for run_id, (process, lease) in list(self._processes.items()):
+        for run_id, (process, lease, _) in list(self._processes.items()):
             if process.exitcode is None:
                 continue
             process.join()
             del self._processes[run_id]
             self.store.finish(run_id, lease, "failed", error=f"worker process exited with code {process.exitcode}")
+
+    def _enforce_time_limit(self) -> None:
+        if self.time_limit_s is None:
+            return
+        now = time.monotonic()
+        for run_id, (process, lease, started) in list(self._processes.items()):
+            if now - started <= self.time_limit_s:
+                continue
+            reason = (f"stopped after the wall-time limit of {self.time_limit_s:g} s (run_time_limit_s); "
+                      "use fewer sources or a shorter period")
+            if self.store.finish(run_id, lease, "failed", error=reason):
+                log.warning("run %s: %s", run_id, reason)
+            _terminate(process)
+            del self._processes[run_id]
 
     def _fill(self) -> None:
         while len(self._processes) < self.max_concurrent and not self._stopping.is_set():
@@ -152,7 +185,7 @@ class JobManager:
                 daemon=False,
             )
             process.start()
-            self._processes[run_id] = (process, claim.lease)
+            self._processes[run_id] = (process, claim.lease, time.monotonic())
 
 
 def _terminate(process: BaseProcess, grace_s: float = 5.0) -> None:

@@ -6,6 +6,7 @@ class ServiceError(Exception):
 
     status = 500
     title = "Internal Server Error"
+    headers: dict[str, str] | None = None
 
     def __init__(self, detail: str):
         super().__init__(detail)
@@ -27,11 +28,30 @@ class Conflict(ServiceError):
 
 
 class InvalidInput(ServiceError):
-    """Input that passed the schema but not the service's checks; loc names the field."""
+    """Input that passed the schema but not the service's checks; each (loc, msg) of `fields` names a field."""
 
     status = 422
     title = "Unprocessable Content"
 
-    def __init__(self, detail: str, loc: tuple[str | int, ...]):
+    def __init__(self, detail: str, loc: tuple[str | int, ...], fields: list[tuple[tuple, str]] | None = None):
         super().__init__(detail)
         self.loc = loc
+        self.fields = fields or [(loc, detail)]
+
+    @classmethod
+    def from_validation_error(cls, exc, prefix: tuple[str, ...] = ("body",)) -> "InvalidInput":
+        """From a pydantic ValidationError of a model the service validated itself (e.g. against its limits)."""
+        fields = [(prefix + tuple(error["loc"]), error["msg"].removeprefix("Value error, ")) for error in exc.errors()]
+        detail = "; ".join(f"{'.'.join(str(p) for p in loc[len(prefix):])}: {msg}" for loc, msg in fields)
+        return cls(detail, fields[0][0], fields)
+
+
+class QueueFull(ServiceError):
+    """The run queue holds its maximum of waiting runs; retry after `retry_after_s`."""
+
+    status = 429
+    title = "Too Many Requests"
+
+    def __init__(self, detail: str, retry_after_s: int):
+        super().__init__(detail)
+        self.headers = {"Retry-After": str(int(retry_after_s))}

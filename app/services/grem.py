@@ -1,4 +1,11 @@
-"""GREM tools: one source's track, a constructed close encounter, the limb-deflection table (core.encounter)."""
+"""GREM tools: one source's track, a constructed close encounter, the limb-deflection table (core.encounter).
+
+A response holds (time samples x bodies) values; above `max_samples` (GAIAREL_MAX_TRACK_SAMPLES) the query
+is refused with a 422 naming step_days or the period and the limit. At most COMPUTE_SLOTS tracks are
+computed at once (further requests wait), so concurrent large requests cannot grow the server unboundedly.
+"""
+
+import threading
 
 import numpy as np
 
@@ -6,7 +13,8 @@ from app.schemas import EncounterQuery, TrackQuery
 from app.services.errors import InvalidInput
 from core.constants import DAYS_PER_JULIAN_YEAR
 
-MAX_TRACK_POINTS = 50_000
+COMPUTE_SLOTS = 2
+_slots = threading.BoundedSemaphore(COMPUTE_SLOTS)
 
 
 def _plain(value):
@@ -20,12 +28,14 @@ def _plain(value):
     return value
 
 
-def _check_period(start: float, end: float, step_days: float | None) -> None:
+def _check_size(start: float, end: float, step_days: float, bodies: int, extra_points: int, max_samples: int):
     if end <= start:
         raise InvalidInput(f"end: must be after start ({start}), got {end}", ("query", "end"))
-    if step_days is not None and (end - start) * DAYS_PER_JULIAN_YEAR / step_days > MAX_TRACK_POINTS:
+    points = np.floor((end - start) * DAYS_PER_JULIAN_YEAR / step_days) + 1 + extra_points  # float: never overflows
+    if points * bodies > max_samples:
         raise InvalidInput(
-            f"step_days: the period would need more than {MAX_TRACK_POINTS} steps; use a larger step",
+            f"step_days: {points:.6g} time samples x {bodies} bodies = {points * bodies:.6g} values; at most {max_samples} "
+            "(limit max_track_samples): use a larger step_days, a shorter period or fewer bodies",
             ("query", "step_days"),
         )
 
@@ -37,29 +47,33 @@ def limb() -> list[dict]:
     return _plain(limb_table())
 
 
-def track(query: TrackQuery) -> dict:
+def track(query: TrackQuery, max_samples: int) -> dict:
     """One source's path for k and n; core's ValueError becomes a 422 problem."""
     from core.encounter import track as core_track
 
-    _check_period(query.start, query.end, query.step_days)
+    _check_size(query.start, query.end, query.step_days, len(query.bodies.split(",")), 0, max_samples)
     try:
-        return _plain(core_track(
-            query.ra, query.dec, query.parallax, query.pmra, query.pmdec, query.epoch, query.start, query.end,
-            step_days=query.step_days, bodies=tuple(query.bodies.split(",")),
-        ))
+        with _slots:
+            return _plain(core_track(
+                query.ra, query.dec, query.parallax, query.pmra, query.pmdec, query.epoch, query.start, query.end,
+                step_days=query.step_days, bodies=tuple(query.bodies.split(",")),
+            ))
     except ValueError as exc:
         raise InvalidInput(str(exc), ("query",)) from None
 
 
-def encounter(query: EncounterQuery) -> dict:
+def encounter(query: EncounterQuery, max_samples: int) -> dict:
     """A close-encounter source and its track; core's ValueError becomes a 422 problem."""
+    from core.encounter import ENCOUNTER_FINE_STEP_DAYS, ENCOUNTER_HALF_WINDOW_DAYS
     from core.encounter import encounter as core_encounter
 
-    _check_period(query.start, query.end, query.step_days)
+    fine = int(2 * ENCOUNTER_HALF_WINDOW_DAYS / ENCOUNTER_FINE_STEP_DAYS) + 1  # the resolved window around t_c
+    _check_size(query.start, query.end, query.step_days or 1.0, 1, fine, max_samples)
     try:
-        return _plain(core_encounter(
-            query.body, query.tc, query.eps_ra, query.eps_dec, query.parallax, query.pmra, query.pmdec,
-            query.epoch, query.start, query.end, step_days=query.step_days,
-        ))
+        with _slots:
+            return _plain(core_encounter(
+                query.body, query.tc, query.eps_ra, query.eps_dec, query.parallax, query.pmra, query.pmdec,
+                query.epoch, query.start, query.end, step_days=query.step_days,
+            ))
     except ValueError as exc:
         raise InvalidInput(str(exc), ("query",)) from None

@@ -15,9 +15,11 @@ from astropy.io import fits
 from app.jobs.store import ACTIVE_STATUSES, RunRecord, RunStore, is_valid_run_id, run_path
 from app.jobs.workers import JobManager
 from app.schemas import ErrorTable, RunCreate, RunCreated, RunDeletion, RunList, RunPublic, SkyMap
-from app.services.errors import Conflict, InvalidInput, NotFound
+from pydantic import ValidationError
+
+from app.services.errors import Conflict, InvalidInput, NotFound, QueueFull
 from app.settings import Settings
-from core.config import RunConfig
+from core.config import validate_run_config
 
 log = logging.getLogger(__name__)
 
@@ -52,13 +54,15 @@ class RunService:
         self.store.sync_read_only(runs)
 
     def create(self, run: RunCreate) -> RunCreated:
-        """Queue a run; sources above the configured maximum are refused."""
-        if run.sources > self.settings.max_sources:
-            raise InvalidInput(
-                f"sources: Input should be less than or equal to {self.settings.max_sources}", ("body", "sources")
-            )
-        config = RunConfig.model_validate(run.model_dump()).model_dump(mode="json")
-        record = self.store.add(uuid.uuid4().hex, config)
+        """Queue a run: refused (422 naming the field and the limit) beyond the cost limits, 429 if the queue is full."""
+        try:
+            config = validate_run_config(run.model_dump(), self.settings.cost_limits).model_dump(mode="json")
+        except ValidationError as exc:
+            raise InvalidInput.from_validation_error(exc) from None
+        record = self.store.add(uuid.uuid4().hex, config, max_queued=self.settings.max_queued_runs)
+        if record is None:
+            raise QueueFull(f"{self.settings.max_queued_runs} runs are already queued (limit max_queued_runs); "
+                            f"retry in {self.settings.retry_after_s} s", self.settings.retry_after_s)
         self.manager.wake()
         return RunCreated(id=record.id)
 

@@ -24,7 +24,7 @@ SMALL_RUN = {
     "start": "2014-01-01T00:00", "end": "2014-07-01T00:00",
 }
 LONG_RUN = {
-    "sources": 200_000, "catalog": "uniform", "missing": ["jupiter"],
+    "sources": 100_000, "catalog": "uniform", "missing": ["jupiter"],
     "start": "2014-01-01T00:00", "end": "2019-01-01T00:00",
 }
 FINAL_STATUSES = ("done", "failed", "cancelled")

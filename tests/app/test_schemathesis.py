@@ -1,4 +1,5 @@
-"""Property-based requests from the live /openapi.json (schemathesis): no input makes the server fail (5xx)."""
+"""Property-based requests from the live /openapi.json (schemathesis): no input makes the server fail (5xx),
+and every status code answered is one the operation documents."""
 
 import pytest
 import schemathesis
@@ -31,15 +32,16 @@ def test_no_server_errors(fuzz_server, mode):
     assert len(operations) >= 10
     failures = []
     for operation in operations:
+        documented = set(operation.definition.raw["responses"]) | {"default"}
 
         @given(case=operation.as_strategy(generation_mode=mode))
         @settings(
             max_examples=EXAMPLES_PER_OPERATION_AND_MODE, deadline=None, derandomize=True, database=None,
             suppress_health_check=list(HealthCheck),
         )
-        def check(case):
+        def check(case):  # called within this iteration: `documented` is this operation's
             response = case.call(base_url=fuzz_server.url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
-            if response.status_code >= 500:
+            if response.status_code >= 500 or str(response.status_code) not in documented:
                 failures.append(f"{case.method} {case.formatted_path} {case.query} -> {response.status_code}")
 
         try:

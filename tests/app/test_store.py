@@ -107,3 +107,12 @@ def test_overall_progress_of_the_pipeline_stages():
     values = [overall_progress(stage, f) for stage in PIPELINE_STAGES for f in (0.0, 0.5, 1.0)]
     assert values == sorted(values) and values[0] == 0.0 and values[-1] == 1.0
     assert overall_progress("done", 1.0) == 1.0 and overall_progress("unheard-of", 0.7) == 0.0
+
+
+def test_add_refuses_beyond_the_queue_bound(store):
+    assert store.add("q1", {}, max_queued=2) and store.add("q2", {}, max_queued=2)
+    assert store.add("q3", {}, max_queued=2) is None
+    assert store.get("q3") is None and store.count_by_status()["queued"] == 2
+    claim = store.claim_next(max_running=1)  # a running run no longer counts as waiting
+    assert claim.record.id == "q1"
+    assert store.add("q3", {}, max_queued=2).status == "queued"

@@ -1,15 +1,23 @@
-"""/api/health: liveness and run counts."""
+"""/api/health: liveness and run counts; /api/limits: what the service accepts."""
 
 from fastapi import APIRouter
 
 from app import __version__
-from app.api.deps import RunServiceDep
-from app.schemas import Health
+from app.api.deps import RunServiceDep, SettingsDep
+from app.schemas import Health, Limits
 
 router = APIRouter(tags=["health"])
+
+LIMIT_FIELDS = tuple(Limits.model_fields)
 
 
 @router.get("/health", response_model=Health)
 def get_health(service: RunServiceDep) -> Health:
     """The service is up; how many runs are in each status."""
     return Health(version=__version__, runs=service.status_counts())
+
+
+@router.get("/limits", response_model=Limits)
+def get_limits(settings: SettingsDep) -> Limits:
+    """The limits every submitted run and every track is checked against."""
+    return Limits(**{name: getattr(settings, name) for name in LIMIT_FIELDS})

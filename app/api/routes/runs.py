@@ -6,7 +6,7 @@ from fastapi import APIRouter, Path, Query, Request, Response
 from fastapi.responses import FileResponse
 
 from app.api.deps import RunServiceDep, TokenDep
-from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES
+from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
 from app.jobs.store import RUN_ID_RE
 from app.schemas import ErrorTable, MapParameter, RunCreate, RunCreated, RunDeletion, RunList, RunPublic, SkyMap, Stats
 
@@ -17,9 +17,14 @@ router = APIRouter(prefix="/runs", tags=["runs"], responses=PROBLEM_RESPONSES)
 RunId = Annotated[str, Path(pattern=f"^{RUN_ID_RE.pattern}$", description="run id (uuid hex or precomputed name)")]
 
 
-@router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep], responses=AUTH_RESPONSES)
+@router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep],
+             responses=AUTH_RESPONSES | QUEUE_RESPONSES)
 def create_run(run: RunCreate, service: RunServiceDep, request: Request, response: Response) -> RunCreated:
-    """Queue a catalogue-error run (the fields of `gaiarel solve`)."""
+    """Queue a catalogue-error run (the fields of `gaiarel solve`).
+
+    422 names the field and the range or limit: every option's range, and the service's cost limits (sources,
+    estimated observations and memory, iterations, span; see GET /api/limits); 429 when the queue is full.
+    """
     created = service.create(run)
     response.headers["Location"] = request.url_for("get_run", run_id=created.id).path
     return created
