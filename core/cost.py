@@ -7,10 +7,11 @@ be solved, as (field, message) pairs. `core.config.RunConfig` applies it when va
 is a validation error naming the field and the limit. Plain Python use (`RunConfig(...)`) applies the static
 ranges of the model only.
 
-The coefficients are measured (uniform and gaia-bright catalogues, DE421, peak RSS of `run_pipeline`):
-20,000 sources over 1 year (353k observations) 0.63 GB, over 5 years (1.76M observations) 0.95 GB;
-2,000 sources over 6 months with 10-s knots (1.6M spline coefficients per axis) 1.23 GB. The model
-over-estimates each of these by 15-35 %. Pure Python, no numerical imports (the API process imports it).
+The coefficients are measured (uniform catalogue, DE421, peak RSS of `run_pipeline`, 2026-12 pipeline):
+20,000 sources over 1 year (353k observations) 0.36 GB, over 5 years (1.76M observations) 0.61 GB;
+100,000 sources over 2 years (3.5M observations) 0.98 GB; 2,000 sources over 6 months with 10-s knots
+(1.6M spline coefficients per axis) 1.61 GB. The model over-estimates each of these by 5-25 %.
+Pure Python, no numerical imports (the API process imports it).
 """
 
 import math
@@ -39,13 +40,13 @@ MIN_SOURCES = 10
 # Memory: interpreter, numba, ephemeris and catalogue; per source (catalogue, 5x5 blocks, solution, errors);
 # per observation of the linear system (partials, spline weights, field angles, PCG vectors); per stored
 # transit of the sources solved afterwards; per attitude spline coefficient and axis (band + its Cholesky).
-BASE_BYTES = 400e6
-BYTES_PER_SOURCE = 10e3
-BYTES_PER_SYSTEM_OBSERVATION = 300.0
-BYTES_PER_STORED_OBSERVATION = 60.0
-BYTES_PER_ATTITUDE_COEFFICIENT = 230.0  # per axis: (11 + 1) band rows x 8 bytes, twice, and vectors
-# Sources solved per batch after the attitude (core.pipeline.SECONDARY_BATCH_SOURCES).
-SECONDARY_BATCH_SOURCES = 100_000
+BASE_BYTES = 350e6
+BYTES_PER_SOURCE = 1e3
+BYTES_PER_SYSTEM_OBSERVATION = 170.0
+BYTES_PER_STORED_OBSERVATION = 30.0
+BYTES_PER_ATTITUDE_COEFFICIENT = 280.0  # per axis: (11 + 1) band rows x 8 bytes, twice, and vectors
+# Sources solved per batch after the attitude (the value of core.pipeline.SECONDARY_BATCH_SOURCES).
+SECONDARY_BATCH_SOURCES = 50_000
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from bokeh.models import HoverTool, LinearColorMapper
 
 from app.dashboard import compute, plots
 from app.dashboard.collect import ApiError, download_links, problem_message
-from app.dashboard.pages import RunForm
+from app.dashboard.pages import RunForm, zero_point_text
 from core.encounter import encounter, track
 from core.stats import PARAMETERS, error_statistics, histograms
 
@@ -222,3 +222,13 @@ def test_run_form_posts_its_fields_and_shows_422_problems():
     bad = RunForm(_Client(), extra_deflector="mass=1")
     assert _run(bad.submit()) is None and "extra_deflector" in bad.message.object
     assert problem_message({"detail": "no run 'x'"}) == "no run 'x'"
+
+
+@pytest.mark.parametrize(("stats", "text"), [
+    ({"parallax_zero_point_uas": 1.5, "parallax_zero_point_note": "not removed: 1 sources, fewer than the 1000"},
+     "parallax zero-point 1.5000 µas (not removed: 1 sources, fewer than the 1000)"),
+    ({"parallax_zero_point_uas": -0.25}, "parallax zero-point -0.2500 µas"),  # a run written before the note
+    ({}, "parallax zero-point n/a"),
+])
+def test_results_say_whether_the_zero_point_was_removed(stats, text):
+    assert zero_point_text(stats) == text

@@ -196,3 +196,15 @@ def test_an_unsolvable_run_fails_with_a_message_not_a_linalg_error(tmp_path):
     record = store.get("one")
     assert record.status == "failed" and record.error
     assert not record.error.startswith("LinAlgError"), record.error
+
+
+# --- configured cost limits, in process -------------------------------------------------------------------
+
+def test_configured_memory_limit_refuses_before_queueing(settings):
+    with TestClient(create_app(settings(max_memory_gib=1)), base_url="http://127.0.0.1") as client:
+        response = client.post("/api/runs", json={"sources": 200_000})
+        assert response.status_code == 422
+        problem = response.json()
+        assert problem["errors"][0]["loc"] == ["body", "sources"]
+        assert "at most 1.0 GiB (limit max_memory)" in problem["detail"]
+        assert client.get("/api/runs").json()["count"] == 0

@@ -47,7 +47,6 @@ ONE_YEAR = {"start": "2014-01-01T00:00", "end": "2015-01-01T00:00"}
     ({"sources": 5000, "start": "1900-01-01T00:00", "end": "2053-06-01T00:00"}, "end", "(limit max_span_days)"),
     ({"sources": 10**6}, "sources", "less than or equal to 200000 (limit max_sources)"),
     ({"sources": 180_000, "end": "2021-01-01T00:00"}, "sources", "(limit max_observations)"),
-    ({"sources": 200_000}, "sources", "(limit max_memory)"),
     # physically impossible or absurd
     (deflector(x_au=1e300), "x_au", "distance from the barycentre"),
     (deflector(vx_kms=1e6), "vx_kms", "0.01 c"),

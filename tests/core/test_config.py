@@ -158,13 +158,23 @@ def test_a_small_run_within_the_limits_is_accepted():
     ({"sources": 100, "end": "2015-01-01T00:00"}, "sources", "observations per attitude knot interval"),
     ({"sources": 2000, "end": "2014-07-01T00:00", "knot_seconds": 10}, "knot_seconds",
      "observations per attitude knot interval of 10 s"),
-    ({"sources": 200_000, "primary_sources": 200_000}, "sources", "GiB of memory estimated"),
     ({"sources": 180_000, "end": "2021-01-01T00:00"}, "sources", "(limit max_observations)"),
 ])
 def test_cost_limits_name_the_field_and_the_limit(fields, field, words):
     message = refusal(**fields)
     assert message.startswith(f"{field}: "), message
     assert words in message
+
+
+@pytest.mark.parametrize(("fields", "field"), [
+    ({"sources": 200_000}, "sources"),  # ~4.2 GiB, mostly observations
+    ({"sources": 20_000, "end": "2034-01-01T00:00", "knot_seconds": 60}, "knot_seconds"),  # mostly attitude
+])
+def test_the_memory_limit_names_what_dominates(fields, field):
+    with pytest.raises(ValidationError) as info:
+        validate_run_config(fields, CostLimits(max_memory_bytes=2**30))
+    message = describe_errors(info.value)
+    assert message.startswith(f"{field}: ~") and "at most 1.0 GiB (limit max_memory)" in message, message
 
 
 def test_fixed_attitude_needs_no_knots():
@@ -179,7 +189,7 @@ def test_estimate_of_the_shipped_runs():
     assert cost.observations == pytest.approx(1_816_961, rel=0.01)
     assert cost.knot_seconds == pytest.approx(8683, rel=0.01)
     assert cost.observations_per_knot == pytest.approx(100.0)
-    assert 0.95e9 <= cost.memory_bytes <= 1.4 * 0.95e9  # measured peak RSS 0.95 GB: over-estimated, not by much
+    assert 0.61e9 <= cost.memory_bytes <= 1.3 * 0.61e9  # measured peak RSS 0.61 GB: over-estimated, not by much
 
 
 def test_automatic_knots_are_clipped_and_checked():
