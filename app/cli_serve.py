@@ -22,6 +22,9 @@ def exposure_warnings(host: str, settings: Settings) -> list[str]:
                         "submit and delete runs; set GAIAREL_API_TOKEN to protect writes (reads stay open)")
     if any(h.strip() in ("", "*") for h in settings.trusted_hosts):
         warnings.append("GAIAREL_TRUSTED_HOSTS allows any Host header (DNS rebinding); list the names served")
+    elif all(h.strip("[]") in LOOPBACK_HOSTS for h in settings.trusted_hosts):
+        warnings.append(f"GAIAREL_TRUSTED_HOSTS holds only loopback names ({','.join(settings.trusted_hosts)}): "
+                        "requests naming this machine otherwise get 400; add the names clients use")
     return warnings
 
 

@@ -116,9 +116,10 @@ def test_socket_from_an_untrusted_host_is_closed():
 def test_a_public_bind_without_a_token_is_warned_about(settings):
     open_settings = settings()
     assert exposure_warnings("127.0.0.1", open_settings) == exposure_warnings("localhost", open_settings) == []
-    [warning] = exposure_warnings("0.0.0.0", open_settings)
-    assert "without GAIAREL_API_TOKEN" in warning and "reads stay open" in warning
-    assert exposure_warnings("0.0.0.0", settings(api_token="t")) == []
+    token, hosts = exposure_warnings("0.0.0.0", open_settings)
+    assert "without GAIAREL_API_TOKEN" in token and "reads stay open" in token
+    assert "only loopback names" in hosts and "add the names clients use" in hosts
+    assert exposure_warnings("0.0.0.0", settings(api_token="t", trusted_hosts="gaiarel.example.org")) == []
     assert "DNS rebinding" in exposure_warnings("0.0.0.0", settings(api_token="t", trusted_hosts="*"))[0]
 
 
@@ -208,3 +209,31 @@ def test_configured_memory_limit_refuses_before_queueing(settings):
         assert problem["errors"][0]["loc"] == ["body", "sources"]
         assert "at most 1.0 GiB (limit max_memory)" in problem["detail"]
         assert client.get("/api/runs").json()["count"] == 0
+
+
+def test_the_warning_is_logged_at_start_up(tmp_path):
+    import httpx
+
+    from tests.app.conftest import LiveServer, free_port, wait_for
+
+    port = free_port()
+    (tmp_path / "static").mkdir()
+    env = LiveServer(tmp_path / "data", {"GAIAREL_STATIC_RUNS_DIR": str(tmp_path / "static")}, tmp_path / "log").env
+    code = "import sys; from app.cli_serve import serve; serve(host='0.0.0.0', port=int(sys.argv[1]))"
+    with open(tmp_path / "server.log", "wb") as log:
+        process = subprocess.Popen([sys.executable, "-c", code, str(port)], env=env, cwd=REPO, stdout=log,
+                                   stderr=subprocess.STDOUT)
+    try:
+        def up():
+            assert process.poll() is None, (tmp_path / "server.log").read_text()
+            try:
+                return httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).status_code == 200
+            except httpx.TransportError:
+                return False
+
+        wait_for(up, 60, interval_s=0.1, message="the server")
+    finally:
+        process.terminate()
+        process.wait(30)
+    text = (tmp_path / "server.log").read_text()
+    assert "WARNING:     serving on 0.0.0.0 without GAIAREL_API_TOKEN" in text, text
