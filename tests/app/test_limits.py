@@ -5,6 +5,8 @@ nothing starts: no run is recorded, no worker process is spawned, no run folder 
 answers 429 with Retry-After; a run past the wall-time limit ends failed and its worker is gone.
 """
 
+import socket
+
 import pytest
 
 from tests.app.conftest import (
@@ -123,3 +125,16 @@ def test_a_run_past_its_wall_time_limit_fails_and_its_worker_is_gone(start_serve
         assert state["finished_at"]
         wait_for(lambda: not server.worker_pids(), 30, message="the stopped worker to exit")
         assert run_state(client, run_id)["status"] == "failed"  # the terminated worker recorded nothing after
+
+
+def test_rebinding_hosts_and_foreign_sockets_are_refused(server):
+    with server.client() as client:
+        problem = assert_problem(client.get("/api/runs", headers={"host": "rebind.evil.example"}), 400)
+        assert "GAIAREL_TRUSTED_HOSTS" in problem["detail"]
+    port = int(server.url.rsplit(":", 1)[1])
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:  # a foreign page's dashboard socket
+        sock.sendall(f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                     "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                     "Origin: https://evil.example\r\n\r\n".encode())
+        assert sock.recv(1024).split(b"\r\n")[0] == b"HTTP/1.1 403 Forbidden"
+    assert "Traceback" not in server.log()  # refused by the origin check, before the dashboard's handler
