@@ -195,8 +195,8 @@ def test_an_unsolvable_run_fails_with_a_message_not_a_linalg_error(tmp_path):
     claim = store.claim_next(1)
     run_job(str(store.path), "one", claim.lease, str(tmp_path / "run"), json.loads(json.dumps(config)))
     record = store.get("one")
-    assert record.status == "failed" and record.error
-    assert not record.error.startswith("LinAlgError"), record.error
+    assert record.status == "failed"
+    assert "LinAlgError" not in record.error and "use more sources" in record.error, record.error
 
 
 # --- configured cost limits, in process -------------------------------------------------------------------
