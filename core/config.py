@@ -132,8 +132,10 @@ class ExtraDeflector(BaseModel):
 class ObservingPeriod(BaseModel):
     """Start and end of the observations, ISO TDB calendar dates inside the DE421 span, end after start."""
 
-    start: str = Field("2014-01-01T00:00", validate_default=True, description="start of the observations, ISO (TDB)")
-    end: str = Field("2019-01-01T00:00", validate_default=True, description="end of the observations, ISO (TDB), after start")
+    start: str = Field("2014-01-01T00:00", validate_default=True, description=f"start of the observations, ISO (TDB), "
+                       f"within {PERIOD_START:%Y-%m-%d}..{PERIOD_END:%Y-%m-%d}")
+    end: str = Field("2019-01-01T00:00", validate_default=True, description=f"end of the observations, ISO (TDB), "
+                     f"after start, within {PERIOD_START:%Y-%m-%d}..{PERIOD_END:%Y-%m-%d}")
 
     @field_validator("start")
     @classmethod
@@ -162,8 +164,10 @@ class RunConfig(ObservingPeriod):
         description="effects left out of the fitting model; [] (or 'none') means identical models",
     )
     extra_deflectors: list[ExtraDeflector] = Field(default_factory=list)
-    start: str = Field("2014-01-01T00:00", validate_default=True, description="start of observations, ISO (TDB)")
-    end: str = Field("2019-01-01T00:00", validate_default=True, description="end of observations, ISO, after start")
+    start: str = Field("2014-01-01T00:00", validate_default=True, description=f"start of observations, ISO (TDB), "
+                       f"within {PERIOD_START:%Y-%m-%d}..{PERIOD_END:%Y-%m-%d}")
+    end: str = Field("2019-01-01T00:00", validate_default=True, description=f"end of observations, ISO (TDB), after "
+                     f"start, within {PERIOD_START:%Y-%m-%d}..{PERIOD_END:%Y-%m-%d}; the cost limits bound the span")
     mode: Literal["linear", "iterative"] = "linear"
     solver: Literal["pcg", "si"] = "pcg"
     fix_attitude: bool = Field(False, strict=True)
