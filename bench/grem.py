@@ -1,50 +1,31 @@
-"""Benchmark: RelativityModel.light_direction (10 default bodies, ephemeris look-ups included) against the
-straightforward route in the same process (jplephem SPK evaluation of every body on the same kernel +
-erfa.ldn). Prints the median of several repeats and the ratio ours/theirs.
+"""Benchmark: GREM as the experiment evaluates it (core.synthesis, field angles included) and as the vectorised
+core.grem model does, against the straightforward route in the same process (bench/baseline.py: jplephem +
+erfa.ldn for every observation). Prints medians and ratios ours/theirs for the ten monopoles and for the FULL
+model (monopoles, the four giant-planet quadrupoles, retarded time, relativistic aberration).
 
     python3 bench/grem.py [--sizes 300000 1000000] [--repeats 3]
 """
 
 import argparse
-import statistics
-import time
+import sys
+from pathlib import Path
 
-import erfa
 import numpy as np
-from jplephem.spk import SPK
 
-from core import constants as const
-from core.ephemeris import NAIF_CODE, default_ephemeris, default_kernel_path
-from core.grem import RelativityModel, angular_distance, unit
-from core.observer import GaiaLikeObserver
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-ERFA_GM_SUN_KM3_S2 = erfa.SRS * const.AU_KM * const.C_KMS**2 / 2.0
+from baseline import median_seconds, random_observations, straightforward  # noqa: E402
+from jplephem.spk import SPK  # noqa: E402
 
-
-def straightforward(kernel, k, t, x_obs_km):
-    """jplephem for each body (chained segments), then erfa.ldn over all observations."""
-    bodies = np.zeros((len(t), len(const.DEFAULT_BODIES)), dtype=erfa.dt_eraLDBODY)
-    segments = {(s.center, s.target): s for s in kernel.segments}
-    for j, body in enumerate(const.DEFAULT_BODIES):
-        code, pos, vel = NAIF_CODE[body], 0.0, 0.0
-        while code != 0:
-            seg = next(s for (c, tgt), s in segments.items() if tgt == code)
-            p, v = seg.compute_and_differentiate(t)
-            pos, vel, code = pos + p, vel + v, seg.center
-        bodies["bm"][:, j] = const.GM_KM3_S2[body] / ERFA_GM_SUN_KM3_S2
-        bodies["dl"][:, j] = 1e-30
-        bodies["pv"]["p"][:, j] = pos.T / const.AU_KM
-        bodies["pv"]["v"][:, j] = vel.T / const.AU_KM
-    return erfa.ldn(bodies, x_obs_km / const.AU_KM, k)
-
-
-def median_seconds(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+from core import constants as const  # noqa: E402
+from core.ephemeris import default_ephemeris, default_kernel_path  # noqa: E402
+from core.grem import RelativityModel, angular_distance, unit  # noqa: E402
+from core.observations import SourceParameters  # noqa: E402
+from core.observer import GaiaLikeObserver  # noqa: E402
+from core.scanning import ScanningLaw  # noqa: E402
+from core.synthesis import ModelSet, state_grid, synthesise  # noqa: E402
+from core.transits import Transits  # noqa: E402
 
 
 def main():
@@ -54,24 +35,37 @@ def main():
     args = parser.parse_args()
     eph = default_ephemeris()
     kernel = SPK.open(default_kernel_path())
+    t0, t1 = 2456658.5, 2458484.5
+    law = ScanningLaw(t0, t1)
     observer = GaiaLikeObserver(eph)
-    model = RelativityModel.full(eph).without("quadrupoles")  # monopoles only, as erfa.ldn
-    rng = np.random.default_rng(0)
-    print(f"{'observations':>12} {'ours [s]':>10} {'theirs [s]':>11} {'ratio':>7} {'max diff [uas]':>15}  (diff: sources > 45 deg from the Sun)")
+    observer_grid = state_grid(observer.state, t0, t1, eph)
+    full = RelativityModel.full(eph)
+    monopoles = full.without("quadrupoles")
+    print(f"{'observations':>12} {'model':>10} {'synthesis [s]':>14} {'ratio':>6} {'core.grem [s]':>14} {'ratio':>6} "
+          f"{'theirs [s]':>11} {'max diff [uas]':>15}")
     for n in args.sizes:
-        t = rng.uniform(2456658.5, 2458484.5, n)
-        k = unit(rng.normal(size=(n, 3)))
-        x_obs, _ = observer.state(t)
-        model.light_direction(k[:1000], t[:1000], x_obs[:1000])  # warm-up: grids and JIT
-        ours = median_seconds(lambda: model.light_direction(k, t, x_obs), args.repeats)
+        k, t, x_obs = random_observations(eph, n)
+        ra, dec = np.arctan2(k[:, 1], k[:, 0]), np.arcsin(k[:, 2])
+        params = SourceParameters(ra, dec, np.zeros(n), np.zeros(n), np.zeros(n), 0.5 * (t0 + t1))
+        transits = Transits(np.arange(n, dtype=np.int32), t, np.zeros(n, np.int8), np.zeros(n), np.zeros(n))
         theirs = median_seconds(lambda: straightforward(kernel, k, t, x_obs), args.repeats)
-        # agreement where a Gaia-like telescope looks (> 45 deg from the Sun, rays outside every disc); closer
-        # to the Sun ERFA's sequential application of the deflections departs from the 1PN sum
-        sun = eph.state("sun", t)[0] - x_obs
-        seen = (angular_distance(k, sun) > np.radians(45.0)) & ~model.occulted(k, t, x_obs)
-        ours_n, theirs_n = model.light_direction(k, t, x_obs), unit(straightforward(kernel, k, t, x_obs))
-        diff = np.linalg.norm(np.cross(ours_n[seen], theirs_n[seen]), axis=-1).max() / const.UAS
-        print(f"{n:>12} {ours:>10.3f} {theirs:>11.3f} {ours / theirs:>7.3f} {diff:>15.4f}")
+        for label, model in (("monopoles", monopoles), ("FULL", full)):
+            models = ModelSet.of([model], t0, t1, eph)
+            synthesise(params, transits, models, law, observer_grid)  # warm-up: JIT cache
+            ours = median_seconds(lambda: synthesise(params, transits, models, law, observer_grid), args.repeats)
+            vectorised = median_seconds(lambda: model.light_direction(k, t, x_obs), args.repeats)
+            # agreement of the light directions where a Gaia-like telescope looks (> 45 deg from the Sun, rays
+            # outside every disc); closer to the Sun ERFA's sequential deflections depart from the 1PN sum
+            # (monopoles only: ERFA has no quadrupoles)
+            diff = "-"
+            if label == "monopoles":
+                sun = eph.state("sun", t)[0] - x_obs
+                seen = (angular_distance(k, sun) > np.radians(45.0)) & ~model.occulted(k, t, x_obs)
+                diff = np.linalg.norm(np.cross(model.light_direction(k, t, x_obs)[seen],
+                                               unit(straightforward(kernel, k, t, x_obs))[seen]), axis=-1).max()
+                diff = f"{diff / const.UAS:.4f}"
+            print(f"{n:>12} {label:>10} {ours:>14.3f} {ours / theirs:>6.3f} {vectorised:>14.3f} "
+                  f"{vectorised / theirs:>6.3f} {theirs:>11.3f} {diff:>15}", flush=True)
 
 
 if __name__ == "__main__":

@@ -153,8 +153,10 @@ def _extra_deflectors(specs):
 
 
 def _report_run(args, doc):
-    from core.compare import summary_lines
+    from core.compare import convergence_line, summary_lines
 
+    if doc.get("converged") is False:
+        print(convergence_line(doc), file=sys.stderr)
     if args.json:
         return _print_json(doc)
     print(f"run folder: {args.out}")
@@ -170,7 +172,9 @@ def _run_solve(args):
     fields = {"sources": args.sources, "catalog": args.catalog, "missing": args.missing, "start": args.start,
               "end": args.end, "mode": args.mode, "solver": args.solver, "fix_attitude": args.fix_attitude,
               "keep_parallax_zero_point": args.keep_parallax_zero_point, "knot_seconds": args.knot_seconds,
-              "seed": args.seed, "extra_deflectors": _extra_deflectors(args.extra_deflector)}
+              "max_iterations": args.max_iterations, "tolerance_uas": args.tolerance_uas,
+              "primary_sources": args.primary_sources, "seed": args.seed,
+              "extra_deflectors": _extra_deflectors(args.extra_deflector)}
     config = _validated_config(RunConfig, fields, args.max_sources)
     _report_run(args, run_pipeline(config, args.out, progress=_progress_bar()))
 
@@ -249,6 +253,11 @@ def build_parser():
     p.add_argument("--keep-parallax-zero-point", action="store_true", default=None,
                    help="compute the statistics without removing the global parallax zero-point")
     p.add_argument("--knot-seconds", type=float, default=None, help="attitude knot interval, s (default automatic)")
+    p.add_argument("--max-iterations", type=int, default=None, help="iteration cap of the solver (default 200)")
+    p.add_argument("--tolerance-uas", type=float, default=None,
+                   help="stop when no frame-free source unknown changes by more over an iteration (default 1e-4)")
+    p.add_argument("--primary-sources", type=int, default=None,
+                   help="at most this many sources determine the attitude (default 200000)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--max-sources", type=int, default=5_000_000, help=argparse.SUPPRESS)
     p.add_argument("--out", default="gaiarel-run", help="run folder (default ./gaiarel-run)")

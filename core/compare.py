@@ -80,7 +80,19 @@ def summary_lines(stats):
     lines.append(f"{'parameter':<16}{'median':>11}{'std':>11}{'max |.|':>11}")
     lines += [f"{name:<16}{s['median']:>11.4f}{s['std']:>11.4f}{s['max_abs']:>11.4f}"
               for name, s in stats["parameters"].items()]
-    return lines
+    line = convergence_line(stats)
+    return lines + ([line] if line else [])
+
+
+def convergence_line(stats):
+    """How the solve ended, in words ('' for runs without a solver record, e.g. the analytic model)."""
+    if "converged" not in stats:
+        return ""
+    value, tolerance, n = stats["criterion_value_uas"], stats["tolerance_uas"], stats["iterations"]
+    if stats["converged"]:
+        return f"solver converged in {n} iterations ({value:.2e} < {tolerance:.0e} uas: {stats['convergence_criterion']})"
+    return (f"WARNING: the solver did NOT converge: it stopped at {n} iterations with {value:.2e} uas > "
+            f"{tolerance:.0e} uas ({stats['convergence_criterion']}); raise max_iterations or the tolerance")
 
 
 def format_comparison(doc):

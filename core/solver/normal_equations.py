@@ -28,13 +28,23 @@ class SingularSystemError(ValueError):
 
 
 @njit(cache=True, inline="always")
-def _attitude_row(axes, i, r, out):
-    """d(angle r)/d(theta) of observation i from its compact axes (cos phi, sin phi, tan zeta)."""
+def _attitude_terms(axes, i, t0, t1, t2):
+    """(AL, AC) change of observation i for a small SRS rotation theta = (t0, t1, t2), from its compact axes
+    (cos phi, sin phi, tan zeta): AL row (tan zeta cos phi, tan zeta sin phi, -1), AC row (-sin phi, cos phi, 0)."""
     cp, sp, tz = axes[i, 0], axes[i, 1], axes[i, 2]
-    if r == 0:
-        out[0], out[1], out[2] = tz * cp, tz * sp, -1.0
-    else:
-        out[0], out[1], out[2] = -sp, cp, 0.0
+    return tz * (cp * t0 + sp * t1) - t2, cp * t1 - sp * t0
+
+
+@njit(cache=True, inline="always")
+def _attitude_gradient(axes, i, w_al, w_ac):
+    """The transpose of _attitude_terms: the SRS-rotation gradient (3 values) of weighted residuals (w_al, w_ac)."""
+    cp, sp, tz = axes[i, 0], axes[i, 1], axes[i, 2]
+    return w_al * tz * cp - w_ac * sp, w_al * tz * sp + w_ac * cp, -w_al
+
+
+@njit(cache=True, inline="always")
+def _theta(x_att, f, w0, w1, w2, w3, c):
+    return w0 * x_att[f, c] + w1 * x_att[f + 1, c] + w2 * x_att[f + 2, c] + w3 * x_att[f + 3, c]
 
 
 @njit(cache=True)
@@ -57,65 +67,60 @@ def _sum_parts(parts_array):
 @njit(cache=True, parallel=True)
 def _apply(src, a_src, knot_u, n_int, axes, x_src, x_att, use_sources, use_attitude):
     m = src.shape[0]
-    out = np.empty((m, 2))
-    for block in prange((m + 1023) // 1024):
-        row = np.empty(3)
-        for i in range(block * 1024, min(block * 1024 + 1024, m)):
+    out = np.zeros((m, 2))
+    for i in prange(m):
+        if use_sources:
             s = src[i]
+            for k in range(5):
+                out[i, 0] += a_src[i, 0, k] * x_src[s, k]
+                out[i, 1] += a_src[i, 1, k] * x_src[s, k]
+        if use_attitude:
             f, w0, w1, w2, w3 = basis_nb(knot_u[i], n_int)
-            for r in range(2):
-                acc = 0.0
-                if use_sources:
-                    for k in range(5):
-                        acc += a_src[i, r, k] * x_src[s, k]
-                if use_attitude:
-                    _attitude_row(axes, i, r, row)
-                    for c in range(3):
-                        acc += row[c] * (w0 * x_att[f, c] + w1 * x_att[f + 1, c] + w2 * x_att[f + 2, c]
-                                         + w3 * x_att[f + 3, c])
-                out[i, r] = acc
+            d_al, d_ac = _attitude_terms(axes, i, _theta(x_att, f, w0, w1, w2, w3, 0),
+                                         _theta(x_att, f, w0, w1, w2, w3, 1), _theta(x_att, f, w0, w1, w2, w3, 2))
+            out[i, 0] += d_al
+            out[i, 1] += d_ac
     return out
 
 
 @njit(cache=True, parallel=True)
 def _scatter(src, a_src, knot_u, n_int, axes, row_w, y, x_src, x_att, product, n_src, n_coef, use_attitude, parts):
     """J^T W y for k right-hand sides y (k, M, 2), or with `product` J^T W J x for k vectors x_src (k, n_src, 5),
-    x_att (k, n_coef, 3), computed row by row without storing J x. Returns (k, n_src, 5), (k, n_coef, 3)."""
+    x_att (k, n_coef, 3), computed observation by observation without storing J x. Returns (k, n_src, 5),
+    (k, n_coef, 3)."""
     k_vec = x_src.shape[0] if product else y.shape[0]
     edges = _ranges(src.shape[0], parts)
     g_src = np.zeros((parts, k_vec, n_src, 5))
     g_att = np.zeros((parts, k_vec, n_coef if use_attitude else 0, 3))
     for p in prange(parts):
-        row = np.empty(3)
         for i in range(edges[p], edges[p + 1]):
             s = src[i]
             f, w0, w1, w2, w3 = basis_nb(knot_u[i], n_int)
-            for r in range(2):
-                if use_attitude:
-                    _attitude_row(axes, i, r, row)
-                for v in range(k_vec):
-                    if product:
-                        acc = 0.0
-                        for k in range(5):
-                            acc += a_src[i, r, k] * x_src[v, s, k]
-                        if use_attitude:
-                            for c in range(3):
-                                acc += row[c] * (w0 * x_att[v, f, c] + w1 * x_att[v, f + 1, c]
-                                                 + w2 * x_att[v, f + 2, c] + w3 * x_att[v, f + 3, c])
-                        wy = row_w[r] * acc
-                    else:
-                        wy = row_w[r] * y[v, i, r]
-                    if wy == 0.0:
-                        continue
+            for v in range(k_vec):
+                if product:
+                    al = ac = 0.0
                     for k in range(5):
-                        g_src[p, v, s, k] += a_src[i, r, k] * wy
+                        al += a_src[i, 0, k] * x_src[v, s, k]
+                        ac += a_src[i, 1, k] * x_src[v, s, k]
                     if use_attitude:
-                        for c in range(3):
-                            rc = row[c] * wy
-                            g_att[p, v, f, c] += w0 * rc
-                            g_att[p, v, f + 1, c] += w1 * rc
-                            g_att[p, v, f + 2, c] += w2 * rc
-                            g_att[p, v, f + 3, c] += w3 * rc
+                        xa = x_att[v]
+                        d_al, d_ac = _attitude_terms(axes, i, _theta(xa, f, w0, w1, w2, w3, 0),
+                                                     _theta(xa, f, w0, w1, w2, w3, 1),
+                                                     _theta(xa, f, w0, w1, w2, w3, 2))
+                        al += d_al
+                        ac += d_ac
+                    w_al, w_ac = row_w[0] * al, row_w[1] * ac
+                else:
+                    w_al, w_ac = row_w[0] * y[v, i, 0], row_w[1] * y[v, i, 1]
+                for k in range(5):
+                    g_src[p, v, s, k] += a_src[i, 0, k] * w_al + a_src[i, 1, k] * w_ac
+                if use_attitude:
+                    g0, g1, g2 = _attitude_gradient(axes, i, w_al, w_ac)
+                    ga = g_att[p, v]
+                    for j, w in ((0, w0), (1, w1), (2, w2), (3, w3)):
+                        ga[f + j, 0] += w * g0
+                        ga[f + j, 1] += w * g1
+                        ga[f + j, 2] += w * g2
     return _sum_parts(g_src), _sum_parts(g_att)
 
 
@@ -140,14 +145,12 @@ def _attitude_band(knot_u, n_int, axes, row_w, n_coef, u, parts):
     band = np.zeros((parts, 3 * n_coef, u + 1))  # per thread, band[p, col, u + row - col]
     for p in prange(parts):
         local = np.empty((2, 12))
-        row = np.empty(3)
         for i in range(edges[p], edges[p + 1]):
             f, w0, w1, w2, w3 = basis_nb(knot_u[i], n_int)
-            for r in range(2):
-                _attitude_row(axes, i, r, row)
-                for c in range(3):
-                    local[r, c], local[r, 3 + c], local[r, 6 + c], local[r, 9 + c] = (
-                        w0 * row[c], w1 * row[c], w2 * row[c], w3 * row[c])
+            for r in range(2):  # the AL (r = 0) and AC (r = 1) attitude rows times the spline weights
+                g0, g1, g2 = _attitude_gradient(axes, i, 1.0 - r, float(r))
+                for j, w in ((0, w0), (1, w1), (2, w2), (3, w3)):
+                    local[r, 3 * j], local[r, 3 * j + 1], local[r, 3 * j + 2] = w * g0, w * g1, w * g2
             col0 = 3 * f
             for q in range(12):
                 for pp in range(q + 1):

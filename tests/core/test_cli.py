@@ -117,3 +117,15 @@ def test_solve_refusals_exit_2_in_process(tmp_path, capsys, args, words):
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and words in err, err
     assert not out.exists()
+
+
+def test_solve_that_stops_at_the_iteration_cap_says_so(tmp_path, capsys):
+    from core.cli import main
+
+    out = tmp_path / "run"
+    assert main(["solve", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00",
+                 "--max-iterations", "2", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "did NOT converge" in captured.err and "2 iterations" in captured.err
+    assert "did NOT converge" in captured.out  # also in the summary printed on stdout
+    assert json.loads((out / "stats.json").read_text())["converged"] is False
