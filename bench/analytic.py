@@ -13,9 +13,11 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from baseline import median_seconds  # noqa: E402
 
 from core.analytic import analytic_errors, infinite_limit_errors, named_deflector  # noqa: E402
 from core.catalog import uniform_catalog  # noqa: E402
@@ -25,15 +27,6 @@ from core.observer import GaiaLikeObserver  # noqa: E402
 from core.scanning import ScanningLaw  # noqa: E402
 from core.time import iso_to_jd  # noqa: E402
 from core.transits import find_transits  # noqa: E402
-
-
-def median_seconds(call, repeat):
-    times = []
-    for _ in range(repeat):
-        tick = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - tick)
-    return float(np.median(times))
 
 
 def main():

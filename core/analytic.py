@@ -39,7 +39,6 @@ from core.observations import occulted_transits
 from core.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
 from core.pipeline import write_run
 from core.scanning import ScanningLaw
-from core.stats import parallax_zero_point_decision
 from core.transits import find_transits
 from core.truth import observing_period, truth_catalogue
 from core.vectors import dot, norm
@@ -335,11 +334,8 @@ def run_analytic(config: AnalyticConfig, run_dir, progress=None):
              "deflector": {"name": deflector.name, "gm_km3_s2": deflector.gm_km3_s2},
              "timings_s": {k: round(v, 3) for k, v in timings.items()}}
     solvable = solution.solvable
-    zero_point = parallax_zero_point_decision(catalog.ra_rad[solvable], catalog.dec_rad[solvable],
-                                              keep=config.keep_parallax_zero_point)
     document = write_run(run_dir, catalog, solution.errors_uas, solvable, solution.n_obs, remove_frame=False,
-                         keep_parallax_zero_point=not zero_point["parallax_zero_point_removed"],
-                         extra=extra | zero_point)
+                         keep_parallax_zero_point=config.keep_parallax_zero_point, extra=extra)
     progress("done", 1.0)
     return document
 

@@ -71,8 +71,10 @@ def compare_runs(run_a, run_b, top=10):
 
 def summary_lines(stats):
     """One run's statistics as printable lines: sources, E%(kappa), max |error|, parameter summaries."""
+    removed = stats.get("parallax_zero_point_removed", True)
+    heading = "E% (zero-point removed)" if removed else "E% (zero-point kept)"
     lines = [f"sources {stats['n_sources']}, observations {stats['n_observations']}",
-             f"{'kappa [uas]':>12}{'E% (zero-point removed)':>26}{'E% raw':>10}"]
+             f"{'kappa [uas]':>12}{heading:>26}{'E% raw':>10}"]
     lines += [f"{k:>12g}{e:>26.3f}{raw:>10.3f}" for k, e, raw in zip(stats["kappa"], stats["E_percent"],
                                                                       stats["E_percent_raw"])]
     lines.append(f"max |error| {stats['max_abs_error']:.4f} uas (raw {stats['max_abs_error_raw']:.4f}); "

@@ -26,7 +26,7 @@ DAYS_PER_YEAR = 365.25
 SECONDS_PER_DAY = 86_400.0
 
 # The attitude: the automatic knot interval aims at this many observations per interval (the value
-# core.pipeline.OBSERVATIONS_PER_KNOT uses), clipped to the knot range of core.config.
+# automatic_knot_seconds uses), clipped to the knot range of core.config.
 AUTOMATIC_OBSERVATIONS_PER_KNOT = 100.0
 # Fewer observations per knot interval on average than this leave intervals without data, and the attitude
 # normal matrix is singular (100 gaia-bright sources over a year: ~5 per interval, singular).
@@ -45,7 +45,7 @@ BYTES_PER_SOURCE = 1e3
 BYTES_PER_SYSTEM_OBSERVATION = 170.0
 BYTES_PER_STORED_OBSERVATION = 30.0
 BYTES_PER_ATTITUDE_COEFFICIENT = 280.0  # per axis: (11 + 1) band rows x 8 bytes, twice, and vectors
-# Sources solved per batch after the attitude (the value of core.pipeline.SECONDARY_BATCH_SOURCES).
+# Sources observed and solved per batch once the attitude is known (core.pipeline.solve_secondaries).
 SECONDARY_BATCH_SOURCES = 50_000
 
 
@@ -89,10 +89,18 @@ def span_days(start: str, end: str) -> float:
     return (datetime.fromisoformat(end) - datetime.fromisoformat(start)).total_seconds() / SECONDS_PER_DAY
 
 
-def estimate_cost(config) -> RunCost:
-    """The expected observations, attitude size and peak memory of a RunConfig-like object."""
+def automatic_knot_seconds(n_transits, duration_s):
+    """Knot interval giving ~AUTOMATIC_OBSERVATIONS_PER_KNOT AL observations per interval, clipped to the knot
+    range of core.config."""
     from core.config import KNOT_SECONDS_RANGE
 
+    rate = n_transits / duration_s
+    return float(min(max(AUTOMATIC_OBSERVATIONS_PER_KNOT / max(rate, 1e-12), KNOT_SECONDS_RANGE[0]),
+                     KNOT_SECONDS_RANGE[1]))
+
+
+def estimate_cost(config) -> RunCost:
+    """The expected observations, attitude size and peak memory of a RunConfig-like object."""
     days = span_days(config.start, config.end)
     per_source = OBSERVATIONS_PER_SOURCE_YEAR * days / DAYS_PER_YEAR
     observations = per_source * config.sources
@@ -102,8 +110,7 @@ def estimate_cost(config) -> RunCost:
     knot_seconds, coefficients, per_knot = None, 0, None
     if not config.fix_attitude:
         rate = per_source * primaries / (days * SECONDS_PER_DAY)
-        knot_seconds = config.knot_seconds or min(max(AUTOMATIC_OBSERVATIONS_PER_KNOT / max(rate, 1e-12),
-                                                      KNOT_SECONDS_RANGE[0]), KNOT_SECONDS_RANGE[1])
+        knot_seconds = config.knot_seconds or automatic_knot_seconds(per_source * primaries, days * SECONDS_PER_DAY)
         coefficients = max(math.ceil(days * SECONDS_PER_DAY / knot_seconds), 1) + 3
         per_knot = rate * knot_seconds
     memory = (BASE_BYTES + BYTES_PER_SOURCE * config.sources + BYTES_PER_SYSTEM_OBSERVATION * in_system

@@ -19,7 +19,8 @@ import numpy as np
 from astropy.table import Table
 
 from core import constants as const
-from core.config import RunConfig
+from core.config import KNOT_SECONDS_RANGE, RunConfig
+from core.cost import SECONDARY_BATCH_SOURCES, automatic_knot_seconds
 from core.ephemeris import default_ephemeris
 from core.grem import RelativityModel
 from core.observations import SourceParameters
@@ -27,24 +28,18 @@ from core.observer import GaiaLikeObserver
 from core.scanning import ScanningLaw, wrap_pi
 from core.skymap import median_maps, write_maps
 from core.solver import AttitudeSplines, Frame, LinearSystem, solve_pcg, solve_simple_iteration
-from core.stats import PARAMETERS, error_statistics
+from core.stats import PARAMETERS, error_statistics, parallax_zero_point_decision
 from core.synthesis import ModelSet, state_grid, synthesise
 from core.transits import find_transits
 from core.truth import observing_period, truth_catalogue
 
 # The stages reported to progress(stage, fraction), in order.
 STAGES = ("catalogue", "transits", "synthesis", "solve", "secondaries", "statistics", "write")
-# Target number of AL observations per attitude knot interval (50-150 keeps the attitude well determined
-# and its noise low), and the allowed knot range.
-OBSERVATIONS_PER_KNOT = 100
-KNOT_SECONDS_RANGE = (10.0, 86_400.0)
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
 ITERATIVE_START_SIGMA_UAS = 1000.0
 ITERATIVE_MAX_OUTER = 10
 # HEALPix resolution of the sky order in which sources are processed (cache locality).
 SKY_ORDER_NSIDE = 128
-# Sources observed and solved per batch once the attitude is known (bounds memory at ~1 GB per batch).
-SECONDARY_BATCH_SOURCES = 50_000
 
 
 def _noop(stage, fraction):
@@ -65,12 +60,6 @@ def generating_model(config, eph):
 def fitting_model(config, eph):
     """The FULL model less the configured missing effects."""
     return RelativityModel.full(eph).without(*config.missing)
-
-
-def automatic_knot_seconds(n_transits, duration_s):
-    """Knot interval giving ~OBSERVATIONS_PER_KNOT AL observations per interval, clipped to KNOT_SECONDS_RANGE."""
-    rate = n_transits / duration_s
-    return float(np.clip(OBSERVATIONS_PER_KNOT / max(rate, 1e-12), *KNOT_SECONDS_RANGE))
 
 
 def angle_differences_uas(angles_a, angles_b):
@@ -263,7 +252,8 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
     """Statistics, maps and the run folder from per-source errors (N, 5) in uas, uas/yr; returns stats.json.
 
     The frame rotation (orientation + spin) is fitted over the solvable sources and removed when
-    `remove_frame`; the global parallax zero-point is removed unless `keep_parallax_zero_point`. `extra` holds
+    `remove_frame`; the global parallax zero-point is removed where core.stats' rule allows it (enough sources
+    over the whole sky) unless `keep_parallax_zero_point`, and stats.json says which and why. `extra` holds
     the run's own keys (config, n_observations, convergence, timings_s, ...), merged into the document.
     """
     started = time.perf_counter()
@@ -273,16 +263,18 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
         eps, omega, frame_free = Frame(ra, dec).remove(errors_uas[solvable])
     else:
         eps, omega, frame_free = np.zeros(3), np.zeros(3), errors_uas[solvable]
-    stats = error_statistics(frame_free, remove_parallax_zero_point=not keep_parallax_zero_point)
+    zero_point = parallax_zero_point_decision(ra, dec, keep=keep_parallax_zero_point)
+    removed = zero_point["parallax_zero_point_removed"]
+    stats = error_statistics(frame_free, remove_parallax_zero_point=removed)
     cleaned = frame_free.copy()
-    if not keep_parallax_zero_point:
+    if removed:
         cleaned[:, 2] -= stats["parallax_zero_point_uas"]
     run_dir.mkdir(parents=True, exist_ok=True)
     write_maps(run_dir / "maps", median_maps(ra, dec, cleaned))
     per_source = np.full_like(errors_uas, np.nan)
     per_source[solvable] = cleaned
     write_errors_table(run_dir / "errors.fits", catalog, per_source, n_obs)
-    document = {"n_sources": int(np.count_nonzero(solvable)), **stats,
+    document = {"n_sources": int(np.count_nonzero(solvable)), **stats, **zero_point,
                 "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
                 **(extra or {}), "versions": _versions()}
     timings = document.get("timings_s")

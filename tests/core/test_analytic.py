@@ -177,7 +177,8 @@ def test_analytic_cli_json_and_run_folder(tmp_path):
     assert (tmp_path / "a" / "errors.fits").is_file() and (tmp_path / "a" / "maps" / "dec_uas.fits").is_file()
     result = run("analytic", *SHORT, "--infinite", "--no-retarded", "--out", str(tmp_path / "b"))
     assert result.returncode == 0, result.stderr
-    assert "E% (zero-point removed)" in result.stdout and "pmdec_uas_yr" in result.stdout
+    # 300 sources are too few to estimate a global parallax zero-point: the table says it was kept
+    assert "E% (zero-point kept)" in result.stdout and "pmdec_uas_yr" in result.stdout
     config = json.loads((tmp_path / "b" / "stats.json").read_text())["config"]
     assert config["infinite"] is True and config["retarded_time"] is False
 

@@ -197,3 +197,13 @@ def test_automatic_knots_are_clipped_and_checked():
     assert cost.knot_seconds == 86_400.0
     assert cost.observations_per_knot == pytest.approx(500 * 18.2 / 365.25, rel=1e-3)
     assert cost.observations_per_knot >= MIN_OBSERVATIONS_PER_KNOT
+
+
+def test_automatic_knot_seconds_aims_at_100_observations_per_interval_within_the_range():
+    from core.config import KNOT_SECONDS_RANGE
+    from core.cost import AUTOMATIC_OBSERVATIONS_PER_KNOT, automatic_knot_seconds
+
+    # 1e6 observations over 1e8 s: 0.01 per second, so 100 observations take 1e4 s
+    assert automatic_knot_seconds(1e6, 1e8) == pytest.approx(AUTOMATIC_OBSERVATIONS_PER_KNOT / 0.01)
+    assert automatic_knot_seconds(1.0, 1e8) == KNOT_SECONDS_RANGE[1]
+    assert automatic_knot_seconds(1e12, 1e8) == KNOT_SECONDS_RANGE[0]

@@ -213,9 +213,10 @@ def test_monopole_magnitude_direction_and_unit_length(k, body_dir, distance_au):
     m = const.gravitational_radius_km(gm)
     expected = 2 * m / np.linalg.norm(x_ob) / np.tan(psi / 2)
     assert np.linalg.norm(dn) == pytest.approx(expected, rel=1e-9)
-    # perpendicular to k and pointing away from the body
-    assert abs(dn @ k) < 1e-12 * np.linalg.norm(dn) + 1e-30
-    assert dn @ body_dir <= 1e-12 * np.linalg.norm(dn)
+    # perpendicular to k and pointing away from the body, to 1e-20 rad (2e-9 uas: the rounding of the
+    # components of a 1e-15 rad vector whose tiny components come from a cancellation)
+    assert abs(dn @ k) < 1e-12 * np.linalg.norm(dn) + 1e-20
+    assert dn @ body_dir <= 1e-12 * np.linalg.norm(dn) + 1e-20
     n = unit(k + dn)
     assert abs(np.linalg.norm(n) - 1) < 1e-15
 

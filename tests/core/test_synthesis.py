@@ -1,5 +1,7 @@
 """The compiled synthesis pass against core.grem's vectorised model, its quadrupole bound and its parallel path."""
 
+from dataclasses import replace
+
 import numba
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from core.grem import RelativityModel, coordinate_direction, quadrupole_deflecti
 from core.pipeline import fitting_model, generating_model, prepare
 from core.scanning import field_angles
 from core.synthesis import QUADRUPOLE_BOUND_FACTOR, QUADRUPOLE_SKIP_UAS, ModelSet, state_grid, synthesise
-from core.transits import find_transits
+from core.transits import Transits, find_transits
 
 UAS = const.UAS
 ONE_YEAR = dict(start="2014-01-01T00:00", end="2015-01-01T00:00")
@@ -121,3 +123,27 @@ def test_observer_grid_must_share_the_model_nodes(survey, eph, observer):
     other = state_grid(observer.state, setup.start_jd - 30.0, setup.end_jd, eph)
     with pytest.raises(ValueError, match="grid nodes"):
         synthesise(setup.truth, transits, setup.models, setup.law, other)
+
+
+def test_quadrupoles_are_computed_close_to_a_giant_planet(eph, observer):
+    """Sources 30 arcsec to 1 deg from Jupiter: the quadrupole term is there (up to ~1000 uas) and exact."""
+    t0, t1 = 2456658.5, 2457023.5
+    setup = prepare(RunConfig(sources=600, catalog="uniform", missing=[], **ONE_YEAR))
+    t = np.linspace(t0 + 10, t1 - 10, 400)
+    x_obs = observer.state(t)[0]
+    toward = unit(eph.state("jupiter", t)[0] - x_obs)
+    offset = unit(np.cross(toward, [0.0, 0.0, 1.0])) * np.geomspace(1.5e-4, 1.7e-2, t.size)[:, None]
+    u = unit(toward + offset)
+    params = type(setup.truth)(np.arctan2(u[:, 1], u[:, 0]), np.arcsin(u[:, 2]), np.zeros(t.size),
+                               np.zeros(t.size), np.zeros(t.size), 0.5 * (t0 + t1))
+    transits = Transits(np.arange(t.size, dtype=np.int32), t, np.zeros(t.size, np.int8), np.zeros(t.size),
+                        np.zeros(t.size))
+    full, no_quadrupoles = RelativityModel.full(eph), RelativityModel.full(eph).without("quadrupoles")
+    syn = synthesise(params, transits, ModelSet.of([full, no_quadrupoles], t0, t1, eph), setup.law,
+                     setup.observer)
+    here = replace(setup, truth=params)
+    expected = [reference_angles(here, transits, model, observer)[0] for model in (full, no_quadrupoles)]
+    for j in range(2):
+        assert np.abs(syn.angles[j] - expected[j]).max() < 5e-4 * UAS
+    quadrupole = np.abs(syn.angles[0] - syn.angles[1]).max(axis=-1) / UAS
+    assert quadrupole.max() > 100.0 and np.count_nonzero(quadrupole > 1e-3) > 100

@@ -28,7 +28,7 @@ MAP_PATCHES_JS = """(run) => {
   }
   return 0;
 }"""
-SMALL_RUN_END = "2014-03-01T00:00"
+SMALL_RUN_END = "2014-07-01T00:00"
 
 
 def open_dashboard(page, server):
