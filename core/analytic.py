@@ -37,7 +37,7 @@ from core.grem import RelativityModel, coordinate_direction, normal_triad, solar
 from core.grem.source import time_since_epoch_yr
 from core.observations import occulted_transits
 from core.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
-from core.pipeline import write_run
+from core.pipeline import no_progress, write_run
 from core.scanning import ScanningLaw
 from core.transits import find_transits
 from core.truth import observing_period, truth_catalogue
@@ -51,10 +51,6 @@ NODES_PER_DAY = 4.0
 MAX_CONDITION = 1e12
 FITTED_WITHOUT_PARALLAX = (0, 1, 3, 4)
 SCAN_ANGLE_SOURCES = ("law", "random")
-
-
-def _noop(stage, fraction):
-    return None
 
 
 def single_deflector_model(deflector, retarded_time=True, quadrupole=False):
@@ -299,7 +295,7 @@ class AnalyticConfig(ObservingPeriod):
 
 def run_analytic(config: AnalyticConfig, run_dir, progress=None):
     """Run the analytic model on a catalogue and write the run folder (as `solve` does); returns stats.json."""
-    progress = progress or _noop
+    progress = progress or no_progress
     start = time.perf_counter()
     timings = {}
     eph = default_ephemeris()

@@ -169,14 +169,30 @@ def _run_solve(args):
     from core.config import RunConfig
     from core.pipeline import run_pipeline
 
-    fields = {"sources": args.sources, "catalog": args.catalog, "missing": args.missing, "start": args.start,
-              "end": args.end, "mode": args.mode, "solver": args.solver, "fix_attitude": args.fix_attitude,
-              "keep_parallax_zero_point": args.keep_parallax_zero_point, "knot_seconds": args.knot_seconds,
-              "max_iterations": args.max_iterations, "tolerance_uas": args.tolerance_uas,
-              "primary_sources": args.primary_sources, "seed": args.seed,
-              "extra_deflectors": _extra_deflectors(args.extra_deflector)}
+    fields = {**_run_fields(args), "missing": args.missing, "mode": args.mode}
     config = _validated_config(RunConfig, fields, args.max_sources)
     _report_run(args, run_pipeline(config, args.out, progress=_progress_bar()))
+
+
+def _run_study(args):
+    from core.config import StudyConfig
+    from core.study import run_study
+
+    combinations = [[e.strip() for e in c.split("+") if e.strip()] for c in args.combination]
+    fields = {**_run_fields(args), "only": args.only, "combinations": combinations or None}
+    config = _validated_config(StudyConfig, fields, args.max_sources)
+    document = run_study(config, args.out, progress=_progress_bar())
+    if args.json:
+        return _print_json(document)
+    print(f"study folder: {args.out} ({document['n_sources']} sources, {document['n_observations']} observations, "
+          f"{document['timings_s']['total']:.0f} s)")
+    print(f"{'missing':<24}" + "".join(f"{'E%(' + format(k, 'g') + ')':>9}" for k in document["kappa"])
+          + f"{'max [uas]':>12}{'zp [uas]':>11}{'E% raw':>8}  solver")
+    for row in document["rows"]:
+        solver = "converged" if row["converged"] else "NOT converged"
+        print(f"{row['label']:<24}" + "".join(f"{e:>9.3f}" for e in row["E_percent"])
+              + f"{row['max_abs_error']:>12.3f}{row['parallax_zero_point_uas']:>11.4f}"
+              f"{row['E_percent_raw'][0]:>8.2f}  {solver} ({row['iterations']} it.)")
 
 
 def _run_analytic(args):
@@ -213,6 +229,40 @@ def _run_compare(args):
     print("\n".join(format_comparison(doc)))
 
 
+def _add_run_options(p, default_out, json_help):
+    """The options that `solve` and `study` share (each maps to the RunConfig field of the same name)."""
+    p.add_argument("--sources", type=int, default=None, help="number of sources (default 100000)")
+    p.add_argument("--catalog", default=None, help="gaia-bright (default), uniform, or a CSV/FITS/VOTable path")
+    p.add_argument("--extra-deflector", action="append", default=[], metavar="SPEC",
+                   help="mass_mjup=..,x_au=..,y_au=..,z_au=..[,vx_kms=..] in the generating model only")
+    p.add_argument("--start", default=None, help="start, ISO TDB (default 2014-01-01T00:00)")
+    p.add_argument("--end", default=None, help="end, ISO TDB (default 2019-01-01T00:00)")
+    p.add_argument("--solver", choices=("pcg", "si"), default=None, help="PCG (default) or simple iteration")
+    p.add_argument("--fix-attitude", action="store_true", default=None, help="fix the attitude to truth")
+    p.add_argument("--keep-parallax-zero-point", action="store_true", default=None,
+                   help="compute the statistics without removing the global parallax zero-point")
+    p.add_argument("--knot-seconds", type=float, default=None, help="attitude knot interval, s (default automatic)")
+    p.add_argument("--max-iterations", type=int, default=None, help="iteration cap of the solver (default 200)")
+    p.add_argument("--tolerance-uas", type=float, default=None,
+                   help="stop when no frame-free source unknown changes by more over an iteration (default 1e-4)")
+    p.add_argument("--primary-sources", type=int, default=None,
+                   help="at most this many sources determine the attitude (default 200000)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--max-sources", type=int, default=5_000_000, help=argparse.SUPPRESS)
+    p.add_argument("--out", default=default_out, help=f"output folder (default ./{default_out})")
+    p.add_argument("--json", action="store_true", help=json_help)
+
+
+def _run_fields(args):
+    """The RunConfig fields of the shared options (None = the model's default)."""
+    return {"sources": args.sources, "catalog": args.catalog, "start": args.start, "end": args.end,
+            "solver": args.solver, "fix_attitude": args.fix_attitude,
+            "keep_parallax_zero_point": args.keep_parallax_zero_point, "knot_seconds": args.knot_seconds,
+            "max_iterations": args.max_iterations, "tolerance_uas": args.tolerance_uas,
+            "primary_sources": args.primary_sources, "seed": args.seed,
+            "extra_deflectors": _extra_deflectors(args.extra_deflector)}
+
+
 def build_parser():
     """The argument parser with every command; returns (parser, subparsers) for extension."""
     parser = _Parser(prog="gaiarel", description="Gaia relativity model and catalogue-error experiments")
@@ -239,30 +289,19 @@ def build_parser():
     p.set_defaults(run=_run_encounter)
 
     p = sub.add_parser("solve", help="the catalogue-error experiment: full-model data fitted with a truncated model")
-    p.add_argument("--sources", type=int, default=None, help="number of sources (default 100000)")
-    p.add_argument("--catalog", default=None, help="gaia-bright (default), uniform, or a CSV/FITS/VOTable path")
     p.add_argument("--missing", default=None,
                    help="comma-separated effects left out of the fitting model (default jupiter; 'none')")
-    p.add_argument("--extra-deflector", action="append", default=[], metavar="SPEC",
-                   help="mass_mjup=..,x_au=..,y_au=..,z_au=..[,vx_kms=..] in the generating model only")
-    p.add_argument("--start", default=None, help="start, ISO TDB (default 2014-01-01T00:00)")
-    p.add_argument("--end", default=None, help="end, ISO TDB (default 2019-01-01T00:00)")
     p.add_argument("--mode", choices=("linear", "iterative"), default=None)
-    p.add_argument("--solver", choices=("pcg", "si"), default=None, help="PCG (default) or simple iteration")
-    p.add_argument("--fix-attitude", action="store_true", default=None, help="fix the attitude to truth")
-    p.add_argument("--keep-parallax-zero-point", action="store_true", default=None,
-                   help="compute the statistics without removing the global parallax zero-point")
-    p.add_argument("--knot-seconds", type=float, default=None, help="attitude knot interval, s (default automatic)")
-    p.add_argument("--max-iterations", type=int, default=None, help="iteration cap of the solver (default 200)")
-    p.add_argument("--tolerance-uas", type=float, default=None,
-                   help="stop when no frame-free source unknown changes by more over an iteration (default 1e-4)")
-    p.add_argument("--primary-sources", type=int, default=None,
-                   help="at most this many sources determine the attitude (default 200000)")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--max-sources", type=int, default=5_000_000, help=argparse.SUPPRESS)
-    p.add_argument("--out", default="gaiarel-run", help="run folder (default ./gaiarel-run)")
-    p.add_argument("--json", action="store_true", help="print stats.json")
+    _add_run_options(p, "gaiarel-run", "print stats.json")
     p.set_defaults(run=_run_solve)
+
+    p = sub.add_parser("study", help="every truncation of the model refitted on one set of observations")
+    p.add_argument("--only", default=None,
+                   help="comma-separated effects, each left out in its own refit (default: every effect)")
+    p.add_argument("--combination", action="append", default=[], metavar="EFFECT+EFFECT",
+                   help="a further refit leaving several effects out at once, e.g. saturn+uranus (repeatable)")
+    _add_run_options(p, "gaiarel-study", "print study.json")
+    p.set_defaults(run=_run_study)
 
     p = sub.add_parser("analytic", help="the simplified analytic error model of one missing deflector (no attitude)")
     p.add_argument("--sources", type=int, default=None, help="number of sources (default 100000)")

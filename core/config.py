@@ -151,6 +151,14 @@ class ObservingPeriod(BaseModel):
         return format_iso(stamp)
 
 
+def unique_effects(value: list[str]) -> list[str]:
+    """The list itself; ValueError naming the effects given more than once."""
+    duplicates = sorted({item for item in value if value.count(item) > 1})
+    if duplicates:
+        raise ValueError(f"each effect may be given once; repeated: {', '.join(duplicates)}")
+    return value
+
+
 class RunConfig(ObservingPeriod):
     """Everything needed to (re)run one catalogue-error experiment; defaults are the CLI's."""
 
@@ -200,10 +208,7 @@ class RunConfig(ObservingPeriod):
     @field_validator("missing")
     @classmethod
     def _unique_missing(cls, value: list[str]) -> list[str]:
-        duplicates = sorted({item for item in value if value.count(item) > 1})
-        if duplicates:
-            raise ValueError(f"each effect may be given once; repeated: {', '.join(duplicates)}")
-        return value
+        return unique_effects(value)
 
     @model_validator(mode="after")
     def _within_limits(self, info: ValidationInfo):
@@ -211,6 +216,64 @@ class RunConfig(ObservingPeriod):
         if limits is not None:
             raise_field_errors(type(self).__name__, cost_problems(self, limits), self)
         return self
+
+
+class StudyConfig(RunConfig):
+    """One catalogue, one set of observations, one refit per truncation of the FULL model (`gaiarel study`).
+
+    Each entry of `only` is a one-effect truncation; each entry of `combinations` leaves several effects out at
+    once; each extra deflector adds a row whose generating model is FULL plus that body, fitted with FULL.
+    The other fields are those of RunConfig (linear mode; `missing` is not used).
+    """
+
+    missing: list[Effect] = Field(default_factory=list, description="not used by a study (see only, combinations)")
+    only: list[Effect] = Field(default_factory=lambda: list(EFFECTS),
+                               description="the one-effect truncations to refit (default: every effect)")
+    combinations: list[list[Effect]] = Field(
+        default_factory=list, description="further truncations, each leaving several effects out at once")
+
+    @field_validator("only", mode="before")
+    @classmethod
+    def _split_only(cls, value):
+        return [item.strip() for item in value.split(",") if item.strip()] if isinstance(value, str) else value
+
+    @field_validator("only")
+    @classmethod
+    def _unique_only(cls, value: list[str]) -> list[str]:
+        return unique_effects(value)
+
+    @field_validator("combinations")
+    @classmethod
+    def _valid_combinations(cls, value: list[list[str]]) -> list[list[str]]:
+        for combination in value:
+            if len(combination) < 2:
+                raise ValueError(f"each combination leaves at least two effects out, got {combination}")
+            unique_effects(combination)
+        return value
+
+    @model_validator(mode="after")
+    def _a_study(self):
+        if self.missing:
+            raise_field_errors(type(self).__name__, [("missing", "a study refits every truncation in "
+                                                            "'only' and 'combinations'; leave missing empty")], self)
+        if self.mode != "linear":
+            raise_field_errors(type(self).__name__, [("mode", "a study refits in linear mode only")], self)
+        if not (self.only or self.combinations or self.extra_deflectors):
+            raise_field_errors(type(self).__name__, [("only", "give at least one effect to leave out (or a "
+                                                      "combination or an extra deflector)")], self)
+        return self
+
+    def truncations(self):
+        """[(label, missing effects, extra deflectors of the generating model)] in table order."""
+        rows = [(effect, [effect], []) for effect in self.only]
+        rows += [("+".join(c), list(c), []) for c in self.combinations]
+        rows += [(f"extra-{i + 1}", [], [extra]) for i, extra in enumerate(self.extra_deflectors)]
+        return rows
+
+    def run_config(self, missing, extra_deflectors):
+        """The RunConfig of one truncation: what a separate `gaiarel solve` of it would use."""
+        common = self.model_dump(exclude={"only", "combinations", "missing", "extra_deflectors"})
+        return RunConfig(**common, missing=list(missing), extra_deflectors=list(extra_deflectors))
 
 
 def validate_run_config(data: dict, limits: CostLimits) -> "RunConfig":

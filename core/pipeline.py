@@ -27,12 +27,15 @@ from core.observations import SourceParameters
 from core.observer import GaiaLikeObserver
 from core.scanning import ScanningLaw, wrap_pi
 from core.skymap import median_maps, write_maps
-from core.solver import AttitudeSplines, Frame, LinearSystem, solve_pcg, solve_simple_iteration
+from core.solver import (AttitudeSplines, BlockPreconditioner, Frame, LinearSystem, deflation_space, solve_pcg,
+                         solve_simple_iteration)
 from core.stats import PARAMETERS, error_statistics, parallax_zero_point_decision
 from core.synthesis import ModelSet, state_grid, synthesise
 from core.transits import find_transits
 from core.truth import observing_period, truth_catalogue
 
+# Version of the run-folder layout and of stats.json's keys; readers check it (shipped runs must match).
+SCHEMA_VERSION = 2
 # The stages reported to progress(stage, fraction), in order.
 STAGES = ("catalogue", "transits", "synthesis", "solve", "secondaries", "statistics", "write")
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
@@ -42,7 +45,7 @@ ITERATIVE_MAX_OUTER = 10
 SKY_ORDER_NSIDE = 128
 
 
-def _noop(stage, fraction):
+def no_progress(stage, fraction):
     return None
 
 
@@ -88,7 +91,7 @@ class Setup:
         return (self.end_jd - self.start_jd) * const.SECONDS_PER_DAY
 
 
-def prepare(config: RunConfig, progress=_noop) -> Setup:
+def prepare(config: RunConfig, progress=no_progress) -> Setup:
     """Catalogue, scanning law, observer and models of a run; the primaries drawn with the run's seed."""
     eph = default_ephemeris()
     start_jd, end_jd = observing_period(config)
@@ -98,9 +101,11 @@ def prepare(config: RunConfig, progress=_noop) -> Setup:
     # Sources in sky order (nested HEALPix): neighbours on a scan are neighbours in memory.
     everyone = np.argsort(hp.vec2pix(SKY_ORDER_NSIDE, *catalog.unit_vectors().T, nest=True), kind="stable")
     is_primary = np.zeros(n, dtype=bool)
-    if config.fix_attitude:
+    if config.mode == "iterative":
+        is_primary[:] = True
+    elif config.fix_attitude:
         pass
-    elif config.mode == "linear" and n > config.primary_sources:
+    elif n > config.primary_sources:
         is_primary[np.random.default_rng(config.seed + 2).choice(n, config.primary_sources, replace=False)] = True
     else:
         is_primary[:] = True
@@ -130,7 +135,7 @@ def _subset(transits, mask):
     return replace(transits, **{f.name: getattr(transits, f.name)[mask] for f in fields(transits)})
 
 
-def observe(setup: Setup, index, models=None, differences=True, progress=_noop, stage="transits"):
+def observe(setup: Setup, index, models=None, differences=True, progress=no_progress, stage="transits"):
     """Transits of the sources `index` and one synthesis pass (each model's angles, or model 0 - model j in
     uas with `differences`; occultation by model 0; partials). `models` defaults to [generating, fitting]."""
     models = models or setup.models
@@ -163,29 +168,36 @@ def attitude_splines(setup: Setup, n_transits):
     return AttitudeSplines(setup.start_jd, setup.end_jd, knot)
 
 
-def solve(setup: Setup, system, residual_uas, progress=_noop, frame=None):
-    """PCG or simple iteration (as configured) on the primaries' system."""
-    method = solve_pcg if setup.config.solver == "pcg" else solve_simple_iteration
-    return method(system, residual_uas, setup.config.max_iterations, setup.config.tolerance_uas,
-                  progress=lambda f: progress("solve", f), frame=frame)
+def solve(setup: Setup, system, residual_uas, progress=no_progress, frame=None, preconditioner=None,
+          deflation=None):
+    """PCG (deflated when `frame` is given; `deflation` reuses its directions) or simple iteration, as
+    configured, on the primaries' system."""
+    report = lambda f: progress("solve", f)  # noqa: E731
+    limits = (setup.config.max_iterations, setup.config.tolerance_uas)
+    if setup.config.solver == "pcg":
+        return solve_pcg(system, residual_uas, *limits, report, preconditioner, frame, deflation)
+    return solve_simple_iteration(system, residual_uas, *limits, report, preconditioner, frame)
 
 
-def solve_secondaries(setup: Setup, splines, attitude_uas, errors_uas, n_obs, progress=_noop):
-    """Observe and solve the secondary sources in batches with the attitude fixed; fills errors, n_obs.
+def solve_secondaries(setup: Setup, splines, attitudes_uas, signs, errors_uas, n_obs, progress=no_progress):
+    """Observe and solve the secondary sources in batches with the attitude fixed.
 
-    Returns (solvable mask of the secondaries, number of observations, number of occulted transits).
+    The k = len(signs) truncations are the differences model 0 - model j of setup.models (times signs[j]);
+    attitudes_uas (k, n_coefficients, 3) are their attitude solutions; errors_uas (k, N, 5) and n_obs (N,)
+    are filled. Returns (solvable mask of the secondaries, number of observations, number of occulted
+    transits).
     """
     solvable = np.zeros(len(setup.secondary), dtype=bool)
     n_observations = n_occulted = 0
     for lo in range(0, len(setup.secondary), SECONDARY_BATCH_SOURCES):
         batch = setup.secondary[lo:lo + SECONDARY_BATCH_SOURCES]
         obs = observe(setup, batch, stage="secondaries")
-        system = linear_system(setup, obs, splines)
-        residual = obs.angles[0] - system.apply_attitude(attitude_uas)
-        system.fit_attitude = False
-        solution = solve_simple_iteration(system, residual, 1)
-        errors_uas[batch] = solution.source_uas
-        solvable[lo:lo + len(batch)] = solution.solvable
+        system = linear_system(setup, obs, splines, fit_attitude=False)
+        pre = BlockPreconditioner(system)
+        for j, sign in enumerate(signs):
+            residual = sign * obs.angles[j] - system.apply_attitude(attitudes_uas[j])
+            errors_uas[j, batch] = solve_simple_iteration(system, residual, 1, preconditioner=pre).source_uas
+        solvable[lo:lo + len(batch)] = pre.solvable
         n_obs[batch] = obs.n_obs()
         n_observations += len(obs.transits)
         n_occulted += obs.n_occulted
@@ -193,7 +205,71 @@ def solve_secondaries(setup: Setup, splines, attitude_uas, errors_uas, n_obs, pr
     return solvable, n_observations, n_occulted
 
 
-def run_iterative(setup: Setup, obs: Observations, system, splines, frame, progress=_noop):
+@dataclass
+class Refits:
+    """Linear solutions of k truncations refitted on one set of observations (k = 1 for a plain run)."""
+
+    errors_uas: np.ndarray  # (k, N, 5)
+    solvable: np.ndarray  # bool (N,)
+    n_obs: np.ndarray  # (N,)
+    solutions: list  # k Solutions of the primaries' solve, or [] when the attitude is fixed
+    n_observations: int
+    n_occulted: int
+    knot_seconds: float | None
+
+    def convergence(self, j, tolerance_uas):
+        """The stats.json convergence keys of truncation j."""
+        if not self.solutions:
+            return {"converged": True, "convergence_criterion": "no attitude: one exact 5x5 solve per source",
+                    "criterion_value_uas": 0.0, "tolerance_uas": tolerance_uas, "iterations": 1, "convergence": []}
+        solution = self.solutions[j]
+        return {**solution.summary(tolerance_uas), "convergence": solution.convergence}
+
+
+def refit_linear(setup: Setup, signs, progress=no_progress, clock=None):
+    """Linear mode for the k = len(signs) truncations model 0 - model j of setup.models (times signs[j]): the
+    primaries are observed once and solved per truncation (attitude fitted), the secondaries are streamed."""
+    clock = clock or StageClock()
+    n = len(setup.catalog)
+    errors = np.zeros((len(signs), n, 5))
+    solvable = np.zeros(n, dtype=bool)
+    n_obs = np.zeros(n, dtype=np.int64)
+    solutions, n_observations, n_occulted, knot_seconds = [], 0, 0, None
+    splines = AttitudeSplines(setup.start_jd, setup.end_jd, KNOT_SECONDS_RANGE[1])  # attitude fixed: unused
+    attitudes = np.zeros((len(signs), splines.n_coefficients, 3))
+    if len(setup.primary):
+        obs = observe(setup, setup.primary, progress=progress)
+        clock.record(obs.seconds)
+        splines = attitude_splines(setup, len(obs.transits))
+        knot_seconds = splines.knot_seconds
+        system = linear_system(setup, obs, splines)
+        frame = Frame(setup.catalog.ra_rad[setup.primary], setup.catalog.dec_rad[setup.primary])
+        n_obs[setup.primary] = obs.n_obs()
+        n_observations, n_occulted = len(obs.transits), obs.n_occulted
+        residuals = obs.angles
+        del obs  # the transits are no longer needed: the system holds what the solve reads
+        pre = BlockPreconditioner(system)
+        deflation = None
+        if setup.config.solver == "pcg" and len(signs) > 1:  # one deflation space for every right-hand side
+            deflation = deflation_space(system, pre, frame.restricted(pre.solvable))
+        for j, sign in enumerate(signs):
+            report = (lambda stage, f, j=j: progress(stage, (j + f) / len(signs)))
+            residual = residuals[j] if sign == 1.0 else sign * residuals[j]  # no copy in the common case
+            solutions.append(solve(setup, system, residual, report, frame, pre, deflation))
+            errors[j, setup.primary] = solutions[-1].source_uas
+        attitudes = np.stack([solution.attitude_uas for solution in solutions])
+        solvable[setup.primary] = pre.solvable
+        del system, residuals
+        clock.lap("solve")
+    if len(setup.secondary):
+        ok, m, occ = solve_secondaries(setup, splines, attitudes, signs, errors, n_obs, progress)
+        solvable[setup.secondary] = ok
+        n_observations, n_occulted = n_observations + m, n_occulted + occ
+        clock.lap("secondaries")
+    return Refits(errors, solvable, n_obs, solutions, n_observations, n_occulted, knot_seconds)
+
+
+def run_iterative(setup: Setup, obs: Observations, system, splines, frame, progress=no_progress):
     """Errors (N, 5) from perturbed start values, iterating the non-linear fitting model to convergence.
 
     Parameters are kept as corrections (uas) to reference values, so their rounding floor is ~1e-5 uas.
@@ -274,7 +350,7 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
     per_source = np.full_like(errors_uas, np.nan)
     per_source[solvable] = cleaned
     write_errors_table(run_dir / "errors.fits", catalog, per_source, n_obs)
-    document = {"n_sources": int(np.count_nonzero(solvable)), **stats, **zero_point,
+    document = {"schema_version": SCHEMA_VERSION, "n_sources": int(np.count_nonzero(solvable)), **stats, **zero_point,
                 "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
                 **(extra or {}), "versions": _versions()}
     timings = document.get("timings_s")
@@ -285,8 +361,8 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
     return document
 
 
-class _Clock:
-    """Wall time per stage (s)."""
+class StageClock:
+    """Wall time per stage (s), the `timings_s` of stats.json."""
 
     def __init__(self):
         self.timings = {}
@@ -310,56 +386,37 @@ def run_pipeline(config: RunConfig, run_dir, progress=None):
 
     `progress(stage, fraction)` is called as the stages advance (STAGES, in order).
     """
-    progress = progress or _noop
+    progress = progress or no_progress
     start = time.perf_counter()
-    clock = _Clock()
+    clock = StageClock()
     setup = prepare(config, progress)
     clock.lap("catalogue")
-    n = len(setup.catalog)
-    errors = np.zeros((n, 5))
-    solvable = np.zeros(n, dtype=bool)
-    n_obs = np.zeros(n, dtype=np.int64)
-    attitude_uas, splines, solution = None, None, None
-    n_observations = n_occulted = 0
-    if len(setup.primary):
-        obs = observe(setup, setup.primary, differences=config.mode == "linear", progress=progress)
+    if config.mode == "linear":
+        refits = refit_linear(setup, [1.0], progress, clock)
+        errors, solvable, n_obs = refits.errors_uas[0], refits.solvable, refits.n_obs
+        convergence = refits.convergence(0, config.tolerance_uas)
+        n_observations, n_occulted, knot_seconds = refits.n_observations, refits.n_occulted, refits.knot_seconds
+    else:
+        obs = observe(setup, setup.primary, differences=False, progress=progress)
         clock.record(obs.seconds)
         splines = attitude_splines(setup, len(obs.transits))
-        system = linear_system(setup, obs, splines)
+        system = linear_system(setup, obs, splines, fit_attitude=not config.fix_attitude)
         frame = Frame(setup.catalog.ra_rad[setup.primary], setup.catalog.dec_rad[setup.primary])
+        n_observations, n_occulted, knot_seconds = len(obs.transits), obs.n_occulted, splines.knot_seconds
+        n = len(setup.catalog)  # results in catalogue order (the primaries are in sky order)
+        errors, solvable, n_obs = np.zeros((n, 5)), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
         n_obs[setup.primary] = obs.n_obs()
-        n_observations, n_occulted = len(obs.transits), obs.n_occulted
-        if config.mode == "linear":
-            residual_uas = obs.angles[0]
-            del obs  # the transits are no longer needed: the system holds what the solve reads
-            solution = solve(setup, system, residual_uas, progress, frame)
-            errors[setup.primary] = solution.source_uas
-        else:
-            errors[setup.primary], solution = run_iterative(setup, obs, system, splines, frame, progress)
-            del obs
-        clock.lap("solve")
-        attitude_uas = solution.attitude_uas
+        errors[setup.primary], solution = run_iterative(setup, obs, system, splines, frame, progress)
         solvable[setup.primary] = solution.solvable
-        del system
-    if len(setup.secondary):
-        if splines is None:  # attitude fixed to the truth
-            splines = AttitudeSplines(setup.start_jd, setup.end_jd, KNOT_SECONDS_RANGE[1])
-            attitude_uas = np.zeros((splines.n_coefficients, 3))
-        ok, m, occ = solve_secondaries(setup, splines, attitude_uas, errors, n_obs, progress)
-        solvable[setup.secondary] = ok
-        n_observations, n_occulted = n_observations + m, n_occulted + occ
-        clock.lap("secondaries")
+        convergence = {**solution.summary(config.tolerance_uas), "convergence": solution.convergence}
+        clock.lap("solve")
     progress("statistics", 0.0)
-    convergence = solution.summary(config.tolerance_uas) if solution is not None else {
-        "converged": True, "convergence_criterion": "no attitude: one exact 5x5 solve per source",
-        "criterion_value_uas": 0.0, "tolerance_uas": config.tolerance_uas, "iterations": 1}
     extra = {
         "config": config.model_dump(mode="json"),
         "n_observations": int(n_observations),
         "n_primary_sources": int(len(setup.primary)),
         **convergence,
-        "convergence": solution.convergence if solution is not None else [],
-        "knot_seconds": splines.knot_seconds if len(setup.primary) else None,
+        "knot_seconds": knot_seconds,
         "n_occulted_transits": int(n_occulted),
         "timings_s": {**clock.timings, "total": round(time.perf_counter() - start, 3)},
     }

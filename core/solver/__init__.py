@@ -1,8 +1,9 @@
 """AGIS-lite: the global astrometric solution of sources and attitude (docs/solver.md)."""
 
-from core.solver.agis import CRITERION, Frame, Solution, fit_frame, frame_rotation_design, solve_pcg, solve_simple_iteration
+from core.solver.agis import (CRITERION, Frame, Solution, deflation_space, fit_frame, frame_rotation_design, solve_pcg,
+                              solve_simple_iteration)
 from core.solver.normal_equations import BlockPreconditioner, LinearSystem, SingularSystemError
 from core.solver.splines import AttitudeSplines
 
 __all__ = ["AttitudeSplines", "BlockPreconditioner", "CRITERION", "Frame", "LinearSystem", "SingularSystemError",
-           "Solution", "fit_frame", "frame_rotation_design", "solve_pcg", "solve_simple_iteration"]
+           "Solution", "deflation_space", "fit_frame", "frame_rotation_design", "solve_pcg", "solve_simple_iteration"]

@@ -164,8 +164,10 @@ def solve_simple_iteration(system, residual_uas, max_iterations=200, tolerance_u
     return Solution(x_src, x_att, history, pre.solvable, bool(value < tolerance_uas), value)
 
 
-def _deflation_space(system, pre, frame):
-    """The 6 frame directions W (sources rotated, attitude compensating), N W and the coarse matrix W^T N W."""
+def deflation_space(system, pre, frame):
+    """The 6 frame directions W (sources rotated, attitude compensating), N W and the coarse matrix W^T N W:
+    (w_src, w_att, nw_src, nw_att, coarse). `frame` should be restricted to the solvable sources. It depends
+    on the system only, so refits of several right-hand sides share it."""
     w_src = frame.vectors() * (frame.weights > 0)[None, :, None]
     zero_att = np.zeros((6, system.n_coefficients, 3))
     coupling = system.normal_products(w_src, zero_att)[1]  # A^T W B w
@@ -184,11 +186,12 @@ def _dots(w_src, w_att, v_src, v_att):
 
 
 def solve_pcg(system, residual_uas, max_iterations=200, tolerance_uas=1e-4, progress=None, preconditioner=None,
-              frame=None):
+              frame=None, deflation=None):
     """Deflated conjugate gradients on J^T W J x = J^T W r with the block-diagonal preconditioner.
 
     `frame` (a Frame over the system's sources) gives the 6 directions to deflate and defines the frame-free
-    change of the stopping criterion; None runs plain PCG on the raw change.
+    change of the stopping criterion; None runs plain PCG on the raw change. `deflation` (from
+    `deflation_space`) saves recomputing the directions for another right-hand side of the same system.
     """
     pre = preconditioner or BlockPreconditioner(system)
     if not system.fit_attitude:
@@ -199,7 +202,7 @@ def solve_pcg(system, residual_uas, max_iterations=200, tolerance_uas=1e-4, prog
     x_src, x_att = np.zeros_like(b_src), np.zeros_like(b_att)
     nx_src, nx_att = np.zeros_like(b_src), np.zeros_like(b_att)  # N x, kept up to date
     if frame is not None:
-        w_src, w_att, nw_src, nw_att, coarse = _deflation_space(system, pre, frame)
+        w_src, w_att, nw_src, nw_att, coarse = deflation or deflation_space(system, pre, frame)
 
         def project(v_src, v_att):  # v - W E^-1 (N W)^T v
             d_src, d_att = _combine(np.linalg.solve(coarse, _dots(nw_src, nw_att, v_src, v_att)), w_src, w_att)
