@@ -129,3 +129,34 @@ def test_solve_that_stops_at_the_iteration_cap_says_so(tmp_path, capsys):
     assert "did NOT converge" in captured.err and "2 iterations" in captured.err
     assert "did NOT converge" in captured.out  # also in the summary printed on stdout
     assert json.loads((out / "stats.json").read_text())["converged"] is False
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--only", "pluto"], "--only.0: Input should be"),
+    (["--only", "sun,sun"], "--only: each effect may be given once; repeated: sun"),
+    (["--only", ""], "--only: give at least one effect to leave out"),
+    (["--combination", "sun"], "each combination leaves at least two effects out"),
+])
+def test_study_refusals_exit_2_in_process(tmp_path, capsys, args, words):
+    from core.cli import main
+
+    out = tmp_path / "study"
+    assert main(["study", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00", *args,
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and words in err, err
+    assert not out.exists()
+
+
+def test_study_prints_its_table(tmp_path, capsys):
+    from core.cli import main
+
+    out = tmp_path / "study"
+    assert main(["study", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00",
+                 "--only", "jupiter,earth", "--combination", "saturn+uranus", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    for label in ("jupiter", "earth", "saturn+uranus"):
+        assert any(line.startswith(label) and "converged" in line for line in printed.splitlines()), printed
+    rows = json.loads((out / "study.json").read_text())["rows"]
+    assert [r["label"] for r in rows] == ["jupiter", "earth", "saturn+uranus"]
+    assert (out / "jupiter" / "stats.json").is_file() and (out / "study.csv").is_file()
