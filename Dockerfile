@@ -15,14 +15,14 @@ WORKDIR /opt/gaiarel
 COPY pyproject.toml README.md ./
 COPY core ./core
 COPY app ./app
-COPY static ./static
+# The shipped runs and study are package data of app (app/data/runs): `pip install .` installs them and the
+# server lists them by default (GAIAREL_STATIC_RUNS_DIR overrides the folder).
 RUN pip install . \
     && useradd --create-home --uid 10001 gaiarel \
     && mkdir -p /data \
     && chown gaiarel /data
 
-ENV GAIAREL_DATA_DIR=/data \
-    GAIAREL_STATIC_RUNS_DIR=/opt/gaiarel/static/runs
+ENV GAIAREL_DATA_DIR=/data
 VOLUME ["/data"]
 USER gaiarel
 EXPOSE 8000

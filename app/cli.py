@@ -1,24 +1,10 @@
 """The `gaiarel` console script: core's commands plus `serve` (the job service and its API) and `precompute`."""
 
 import sys
+from pathlib import Path
 
 from core.cli import build_parser
 from core.cli import main as core_main
-
-# The runs shipped in static/runs: folder name -> RunConfig fields besides `sources` (defaults otherwise:
-# gaia-bright catalogue, 2014-01-01..2019-01-01, linear mode, attitude fitted, seed 0).
-PRECOMPUTED_RUNS = {
-    "jupiter": {"missing": ["jupiter"]},
-    "saturn": {"missing": ["saturn"]},
-    "earth": {"missing": ["earth"]},
-    "sun": {"missing": ["sun"]},
-    "quadrupoles": {"missing": ["quadrupoles"]},
-    "relativistic-aberration": {"missing": ["relativistic-aberration"]},
-    "fictitious-deflector": {
-        "missing": [], "extra_deflectors": [{"mass_mjup": 1000.0, "x_au": 0.0, "y_au": 0.0, "z_au": 100.0}],
-    },
-}
-PRECOMPUTED_SOURCES = 20_000
 
 
 def _run_serve(args):
@@ -28,27 +14,19 @@ def _run_serve(args):
 
 
 def _run_precompute(args):
-    from pathlib import Path
+    from app.precompute import precompute
+    from core.cli import _progress_bar
 
-    from core.config import RunConfig
-    from core.pipeline import run_pipeline
-
-    if args.sources < 1:
-        raise ValueError(f"--sources must be >= 1, got {args.sources}")
-    unknown = sorted(set(args.only or ()) - PRECOMPUTED_RUNS.keys())
-    if unknown:
-        raise ValueError(f"--only: unknown run {', '.join(unknown)}; valid: {', '.join(PRECOMPUTED_RUNS)}")
-    out = Path(args.out)
-    for name, fields in PRECOMPUTED_RUNS.items():
-        if args.only and name not in args.only:
-            continue
-        doc = run_pipeline(RunConfig(sources=args.sources, **fields), out / name)
-        print(f"{name:<26}{doc['n_sources']:>8} sources  max |error| {doc['max_abs_error']:10.4f} uas  "
-              f"{doc['timings_s']['total']:7.1f} s", flush=True)
+    if args.only == []:
+        raise ValueError("--only: give at least one effect (default: every effect)")
+    precompute(Path(args.out), sources=args.sources, start=args.start, end=args.end, only=args.only,
+               top=args.top_sources, seed=args.seed, keep_full=args.keep_full and Path(args.keep_full),
+               argv=args.command_line, progress=_progress_bar())
 
 
 def main(argv=None):
     """Parse and run a command; returns the exit status."""
+    from app.precompute import DEFAULT_SOURCES, DEFAULT_TOP_SOURCES
     from app.settings import PACKAGED_STATIC_RUNS_DIR
 
     parser, sub = build_parser()
@@ -57,13 +35,23 @@ def main(argv=None):
     p.add_argument("--port", type=int, default=8000)
     p.set_defaults(run=_run_serve)
 
-    p = sub.add_parser("precompute", help="regenerate the precomputed runs shipped in static/runs")
-    p.add_argument("--sources", type=int, default=PRECOMPUTED_SOURCES,
-                   help=f"sources per run (default {PRECOMPUTED_SOURCES})")
-    p.add_argument("--out", default=str(PACKAGED_STATIC_RUNS_DIR), help="folder of run folders (default static/runs)")
+    p = sub.add_parser("precompute", help="regenerate the shipped study and analytic run (package data, "
+                       "app/data/runs)")
+    p.add_argument("--sources", type=int, default=DEFAULT_SOURCES,
+                   help=f"sources of the uniform catalogue (default {DEFAULT_SOURCES})")
+    p.add_argument("--out", default=str(PACKAGED_STATIC_RUNS_DIR),
+                   help="folder replaced by the shipped runs (default: the package's app/data/runs)")
     p.add_argument("--only", type=lambda text: [n.strip() for n in text.split(",") if n.strip()], default=None,
-                   help=f"comma-separated subset of {','.join(PRECOMPUTED_RUNS)}")
-    p.set_defaults(run=_run_precompute)
+                   help="comma-separated effects to refit (default: every effect); the fictitious deflector and "
+                   "the analytic Jupiter run are always computed")
+    p.add_argument("--start", default=None, help="start of the observations, ISO TDB (default 2014-01-01T00:00)")
+    p.add_argument("--end", default=None, help="end of the observations, ISO TDB (default 2019-01-01T00:00)")
+    p.add_argument("--seed", type=int, default=0, help="catalogue and primaries seed (default 0)")
+    p.add_argument("--top-sources", type=int, default=DEFAULT_TOP_SOURCES,
+                   help=f"per-source errors shipped per run: the most affected (default {DEFAULT_TOP_SOURCES})")
+    p.add_argument("--keep-full", default=None, metavar="DIR",
+                   help="also keep the full run folders (every source) in DIR")
+    p.set_defaults(run=_run_precompute, command_line=list(sys.argv[1:] if argv is None else argv))
     return core_main(argv, parser)
 
 

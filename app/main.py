@@ -16,17 +16,19 @@ from app.jobs.lock import DataDirLock
 from app.jobs.store import RunStore
 from app.jobs.workers import RESTART_REASON, JobManager
 from app.services.runs import RunService
+from app.services.studies import StudyService
 from app.settings import Settings
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; its lifespan locks the data folder (DataDirLocked if another server holds it), then
-    recovers interrupted runs, lists precomputed ones and runs the job manager."""
+    recovers interrupted runs and studies, lists precomputed ones and runs the job manager."""
     settings = settings or Settings()
     store = RunStore(settings.db_path)
     manager = JobManager(store, settings.runs_dir, settings.max_concurrent_jobs, threads=settings.workers,
-                         time_limit_s=settings.run_time_limit_s)
+                         time_limit_s=settings.run_time_limit_s, studies_dir=settings.studies_dir)
     service = RunService(settings, store, manager)
+    studies = StudyService(service)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -48,6 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.run_service = service
+    app.state.study_service = studies
     install_problem_handlers(app)
     app.include_router(api_router)
     mount_dashboard(app)

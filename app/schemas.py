@@ -4,7 +4,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from core.config import CATALOG_NAMES, RunConfig
+from core.config import CATALOG_NAMES, RunConfig, StudyConfig
 
 RunStatus = Literal["queued", "running", "done", "failed", "cancelled"]
 MapParameter = Literal["ra_cosdec_uas", "dec_uas", "parallax_uas", "pmra_uas_yr", "pmdec_uas_yr"]
@@ -39,15 +39,19 @@ class RunCreate(RunConfig):
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
 
 
-class RunCreated(BaseModel):
-    """The answer to a submission."""
+class JobCreated(BaseModel):
+    """The answer to a submission (of a run or a study)."""
 
     id: str
     status: Literal["queued"] = "queued"
 
 
-class RunPublic(BaseModel):
-    """A run's state: progress 0..1 of the whole run; error holds why it failed or was re-queued."""
+RunCreated = StudyCreated = JobCreated
+
+
+class JobState(BaseModel):
+    """A job's state (a run or a study): progress 0..1 of the whole job; error holds why it failed or was
+    re-queued."""
 
     id: str
     status: RunStatus
@@ -61,6 +65,13 @@ class RunPublic(BaseModel):
     read_only: bool
 
 
+class RunPublic(JobState):
+    """A run's state: progress 0..1 of the whole run; error holds why it failed or was re-queued."""
+
+    study_id: str | None = Field(None, description="the study this run is a truncation of (GET /api/studies/{id})")
+    label: str | None = Field(None, description="the truncation's label in its study")
+
+
 class RunList(BaseModel):
     """A page of runs, newest first, with the total count."""
 
@@ -68,11 +79,68 @@ class RunList(BaseModel):
     count: int
 
 
-class RunDeletion(BaseModel):
-    """What DELETE did: cancelled an active run, or removed a finished one with its artefacts."""
+class JobDeletion(BaseModel):
+    """What DELETE did: cancelled an active run or study, or removed a finished one with its artefacts (a
+    study: with its runs)."""
 
     id: str
     action: Literal["cancelled", "removed"]
+
+
+RunDeletion = StudyDeletion = JobDeletion
+
+
+# --- studies ---------------------------------------------------------------------------------------------
+
+class StudyCreate(StudyConfig):
+    """A study to submit: the fields of `gaiarel study`; the catalogue must be a built-in name."""
+
+    catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+
+
+class StudyRow(BaseModel):
+    """One truncation of a study's table; run_id is its run (GET /api/runs/{run_id}/stats, maps, errors)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    label: str
+    missing: list[str]
+    extra_deflectors: list[dict[str, Any]]
+    E_percent: list[float | None]
+    max_abs_error: float | None
+    parallax_zero_point_uas: float | None
+    E_percent_raw: list[float | None]
+    converged: bool
+    iterations: int
+    run: str = Field(description="the run folder inside the study's folder")
+    run_id: str | None = Field(None, description="the run's id in the API")
+
+
+class StudyTable(BaseModel):
+    """study.json: E%(kappa), max |error|, zero-point and raw E% per truncation, with config and timings."""
+
+    model_config = ConfigDict(extra="allow")
+
+    config: dict[str, Any]
+    kappa: list[float]
+    n_sources: int
+    n_observations: int
+    rows: list[StudyRow]
+    timings_s: dict[str, Any] | None = None
+
+
+class StudyPublic(JobState):
+    """A study's state; once done, its table and its runs (one per truncation)."""
+
+    table: StudyTable | None = Field(None, description="study.json, when done")
+    runs: list[RunPublic] | None = Field(None, description="the truncations' runs, when done")
+
+
+class StudyList(BaseModel):
+    """A page of studies, newest first, with the total count (each without its table and runs)."""
+
+    data: list[StudyPublic]
+    count: int
 
 
 # --- run results -----------------------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 import json
 import os
 import sys
+from importlib import resources
 from pathlib import Path
 from typing import Annotated
 
@@ -14,8 +15,9 @@ from core.cost import DAYS_PER_YEAR, CostLimits
 # Host names served when GAIAREL_TRUSTED_HOSTS is not set: the loopback names (DNS rebinding protection).
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1", "[::1]")
 
-# <repo>/static/runs, found relative to this package (a source checkout or an editable install).
-PACKAGED_STATIC_RUNS_DIR = Path(__file__).resolve().parents[1] / "static" / "runs"
+# The shipped runs and studies: package data of `app` (app/data/runs), carried by every install of the package
+# (wheel, plain `pip install .` or editable), so the default needs no environment variable.
+PACKAGED_STATIC_RUNS_DIR = Path(str(resources.files("app") / "data" / "runs"))
 
 
 def default_data_dir() -> Path:
@@ -60,7 +62,8 @@ class Settings(BaseSettings):
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="allowed CORS origins, comma-separated or JSON; empty = CORS off"
     )
-    static_runs_dir: Path = Field(PACKAGED_STATIC_RUNS_DIR, description="precomputed runs: <dir>/<name>/stats.json")
+    static_runs_dir: Path = Field(PACKAGED_STATIC_RUNS_DIR, description="precomputed runs (<dir>/<name>/stats.json) "
+                                  "and studies (<dir>/<name>/study.json); default: the package's app/data/runs")
     max_body_bytes: int = Field(64 * 1024, gt=0, description="largest accepted request body (413 above)")
 
     @field_validator("cors_origins", "trusted_hosts", mode="before")
@@ -87,3 +90,8 @@ class Settings(BaseSettings):
     def runs_dir(self) -> Path:
         """Folder holding one sub-folder of artefacts per submitted run."""
         return self.data_dir / "runs"
+
+    @property
+    def studies_dir(self) -> Path:
+        """Folder holding one study folder (study.json and a run folder per truncation) per submitted study."""
+        return self.data_dir / "studies"

@@ -3,11 +3,12 @@
 import secrets
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.exceptions import HTTPException
 
 from app.services.runs import RunService
+from app.services.studies import StudyService
 from app.settings import Settings
 
 _bearer = HTTPBearer(auto_error=False, description="needed for POST and DELETE when GAIAREL_API_TOKEN is set")
@@ -23,8 +24,28 @@ def get_run_service(request: Request) -> RunService:
     return request.app.state.run_service
 
 
+def get_study_service(request: Request) -> StudyService:
+    """The app's studies service."""
+    return request.app.state.study_service
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RunServiceDep = Annotated[RunService, Depends(get_run_service)]
+StudyServiceDep = Annotated[StudyService, Depends(get_study_service)]
+
+
+MAX_OFFSET = 2**31 - 1
+
+
+class PageQuery:
+    """offset and limit of a paged list (GET /api/runs, GET /api/studies)."""
+
+    def __init__(self, offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
+                 limit: Annotated[int, Query(ge=1, le=1000)] = 100):
+        self.offset, self.limit = offset, limit
+
+
+PageDep = Annotated[PageQuery, Depends()]
 
 
 def require_token(

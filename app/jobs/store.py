@@ -1,4 +1,9 @@
-"""SQLite store of runs (WAL mode), shared by the server process and its worker processes.
+"""SQLite store of jobs (WAL mode), shared by the server process and its worker processes.
+
+One table, `runs`, holds both kinds of job: a run (`kind` 'run', one pipeline) and a study (`kind` 'study',
+core.study: one refit per truncation). They share the queue, the concurrency limit and the leases. When a
+study finishes, each of its truncations is recorded as a done run (`study_id` the study, `label` its folder
+inside the study's folder), listed and served like any other run.
 
 Status transitions: queued -> running | cancelled; running -> done | failed | cancelled | queued (re-queued
 after a restart). done, failed and cancelled are final. A claimed run carries a random lease; a worker's
@@ -6,6 +11,7 @@ progress and result are recorded only while the run is still running under that 
 re-queued run can never be overwritten by a stale worker.
 """
 
+import hashlib
 import json
 import re
 import secrets
@@ -15,10 +21,14 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import NamedTuple
 
 RUN_ID_RE = re.compile(r"[a-z0-9-]{1,64}")
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
 ACTIVE_STATUSES = ("queued", "running")
+KINDS = ("run", "study")
+# A study's truncation label names its folder inside the study's folder (core.study: effects joined by '+').
+LABEL_RE = re.compile(r"[a-z0-9][a-z0-9+-]{0,199}")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -32,10 +42,23 @@ CREATE TABLE IF NOT EXISTS runs (
     finished_at TEXT,
     error TEXT,
     read_only INTEGER NOT NULL DEFAULT 0,
-    lease TEXT
+    lease TEXT,
+    kind TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study')),
+    study_id TEXT,
+    label TEXT
 );
+"""
+# Columns added since the first release of the table: (name, declaration), added to an older file on start-up.
+_ADDED_COLUMNS = (
+    ("kind", "TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study'))"),
+    ("study_id", "TEXT"),
+    ("label", "TEXT"),
+)
+_INDEXES = """
 CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, created_at);
 CREATE INDEX IF NOT EXISTS runs_by_created ON runs (created_at);
+CREATE INDEX IF NOT EXISTS runs_by_kind ON runs (kind, created_at);
+CREATE INDEX IF NOT EXISTS runs_by_study ON runs (study_id);
 """
 
 
@@ -49,6 +72,16 @@ def run_path(base: Path, run_id: str) -> Path:
     if not is_valid_run_id(run_id):
         raise ValueError(f"invalid run id {run_id!r}")
     return base / run_id
+
+
+def study_run_id(study_id: str, label: str) -> str:
+    """The run id of one truncation of a study: '<study id>-<label>' ('+' as '-'), hashed if over 64 characters."""
+    if not LABEL_RE.fullmatch(label):
+        raise ValueError(f"invalid truncation label {label!r}")
+    run_id = f"{study_id}-{label.replace('+', '-')}"
+    if len(run_id) > 64:
+        run_id = f"{study_id[:40]}-{hashlib.sha256(f'{study_id}/{label}'.encode()).hexdigest()[:20]}"
+    return run_id
 
 
 def utc_now() -> str:
@@ -70,6 +103,9 @@ class RunRecord:
     finished_at: str | None
     error: str | None
     read_only: bool
+    kind: str = "run"
+    study_id: str | None = None
+    label: str | None = None
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> "RunRecord":
@@ -77,7 +113,26 @@ class RunRecord:
             id=row["id"], config=json.loads(row["config"]), status=row["status"], stage=row["stage"],
             progress=row["progress"], created_at=row["created_at"], started_at=row["started_at"],
             finished_at=row["finished_at"], error=row["error"], read_only=bool(row["read_only"]),
+            kind=row["kind"], study_id=row["study_id"], label=row["label"],
         )
+
+
+class ReadOnlyEntry(NamedTuple):
+    """A precomputed (shipped) run or study: its config, when it was made and, for a study's run, the study."""
+
+    config: dict
+    finished_at: str
+    kind: str = "run"
+    study_id: str | None = None
+    label: str | None = None
+
+
+class StudyRun(NamedTuple):
+    """One truncation of a finished study, recorded as a done run."""
+
+    id: str
+    config: dict
+    label: str
 
 
 @dataclass(frozen=True)
@@ -121,44 +176,59 @@ class RunStore:
         with self._connect() as conn:
             conn.execute("PRAGMA journal_mode = WAL")
             conn.executescript(_SCHEMA)
+            present = {row["name"] for row in conn.execute("PRAGMA table_info(runs)")}
+            for name, declaration in _ADDED_COLUMNS:
+                if name not in present:
+                    conn.execute(f"ALTER TABLE runs ADD COLUMN {name} {declaration}")
+            conn.executescript(_INDEXES)
 
     def journal_mode(self) -> str:
         """The database's journal mode ('wal' once initialised)."""
         with self._connect() as conn:
             return conn.execute("PRAGMA journal_mode").fetchone()[0]
 
-    def add(self, run_id: str, config: dict, max_queued: int | None = None) -> RunRecord | None:
-        """Insert a new queued run; None (nothing inserted) if max_queued runs are already queued."""
+    def add(self, run_id: str, config: dict, max_queued: int | None = None, kind: str = "run") -> RunRecord | None:
+        """Insert a new queued job (run or study); None (nothing inserted) if max_queued jobs are already queued."""
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
         with self._transaction() as conn:
             if max_queued is not None and (
                 conn.execute("SELECT count(*) FROM runs WHERE status = 'queued'").fetchone()[0] >= max_queued
             ):
                 return None
             conn.execute(
-                "INSERT INTO runs (id, config, status, created_at) VALUES (?, ?, 'queued', ?)",
-                (run_id, json.dumps(config), utc_now()),
+                "INSERT INTO runs (id, config, status, created_at, kind) VALUES (?, ?, 'queued', ?, ?)",
+                (run_id, json.dumps(config), utc_now(), kind),
             )
         return self.get(run_id)
 
-    def get(self, run_id: str) -> RunRecord | None:
-        """The run, or None."""
+    def get(self, run_id: str, kind: str | None = None) -> RunRecord | None:
+        """The job (of that kind, if given), or None."""
         with self._connect() as conn:
-            row = conn.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+            row = conn.execute("SELECT * FROM runs WHERE id = ? AND (? IS NULL OR kind = ?)",
+                               (run_id, kind, kind)).fetchone()
         return RunRecord.from_row(row) if row else None
 
-    def page(self, offset: int = 0, limit: int = 100) -> tuple[list[RunRecord], int]:
-        """A page of runs, newest first, and the total count."""
+    def page(self, offset: int = 0, limit: int = 100, kind: str = "run") -> tuple[list[RunRecord], int]:
+        """A page of jobs of one kind, newest first, and their total count."""
         with self._connect() as conn:
             rows = conn.execute(
-                "SELECT * FROM runs ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?", (limit, offset)
+                "SELECT * FROM runs WHERE kind = ? ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?",
+                (kind, limit, offset),
             ).fetchall()
-            count = conn.execute("SELECT count(*) FROM runs").fetchone()[0]
+            count = conn.execute("SELECT count(*) FROM runs WHERE kind = ?", (kind,)).fetchone()[0]
         return [RunRecord.from_row(row) for row in rows], count
 
-    def count_by_status(self) -> dict[str, int]:
-        """Number of runs in each status."""
+    def study_runs(self, study_id: str) -> list[RunRecord]:
+        """The runs recorded for a study's truncations, in the study's table order."""
         with self._connect() as conn:
-            rows = conn.execute("SELECT status, count(*) FROM runs GROUP BY status").fetchall()
+            rows = conn.execute("SELECT * FROM runs WHERE study_id = ? ORDER BY rowid", (study_id,)).fetchall()
+        return [RunRecord.from_row(row) for row in rows]
+
+    def count_by_status(self, kind: str = "run") -> dict[str, int]:
+        """Number of jobs of one kind in each status."""
+        with self._connect() as conn:
+            rows = conn.execute("SELECT status, count(*) FROM runs WHERE kind = ? GROUP BY status", (kind,)).fetchall()
         return {status: 0 for status in STATUSES} | {row[0]: row[1] for row in rows}
 
     def claim_next(self, max_running: int) -> Claim | None:
@@ -191,17 +261,27 @@ class RunStore:
             )
         return cursor.rowcount == 1
 
-    def finish(self, run_id: str, lease: str, status: str, error: str | None = None) -> bool:
-        """Move a running run to done or failed; False if it is no longer running under this lease."""
+    def finish(self, run_id: str, lease: str, status: str, error: str | None = None,
+               study_runs: list[StudyRun] = ()) -> bool:
+        """Move a running job to done or failed; False if it is no longer running under this lease.
+
+        `study_runs` (a study done) are recorded in the same transaction as done runs of this study."""
         if status not in ("done", "failed"):
             raise ValueError(f"finish: status must be done or failed, got {status!r}")
         progress = "1" if status == "done" else "progress"
-        with self._connect() as conn:
+        stamp = utc_now()
+        with self._transaction() as conn:
             cursor = conn.execute(
                 f"UPDATE runs SET status = ?, stage = ?, progress = {progress}, finished_at = ?, error = ?, "
                 "lease = NULL WHERE id = ? AND lease = ? AND status = 'running'",
-                (status, status, utc_now(), error, run_id, lease),
+                (status, status, stamp, error, run_id, lease),
             )
+            if cursor.rowcount == 1 and status == "done":
+                conn.executemany(
+                    "INSERT INTO runs (id, config, status, stage, progress, created_at, started_at, finished_at, "
+                    "kind, study_id, label) VALUES (?, ?, 'done', 'done', 1, ?, ?, ?, 'run', ?, ?)",
+                    [(run.id, json.dumps(run.config), stamp, stamp, stamp, run_id, run.label) for run in study_runs],
+                )
         return cursor.rowcount == 1
 
     def cancel(self, run_id: str) -> bool:
@@ -215,12 +295,14 @@ class RunStore:
         return cursor.rowcount == 1
 
     def delete(self, run_id: str) -> bool:
-        """Remove a finished, writable run's record; False if there is none."""
-        with self._connect() as conn:
+        """Remove a finished, writable job's record (a study's with its runs); False if there is none."""
+        with self._transaction() as conn:
             cursor = conn.execute(
                 "DELETE FROM runs WHERE id = ? AND read_only = 0 AND status IN ('done', 'failed', 'cancelled')",
                 (run_id,),
             )
+            if cursor.rowcount == 1:
+                conn.execute("DELETE FROM runs WHERE study_id = ? AND read_only = 0", (run_id,))
         return cursor.rowcount == 1
 
     def recover_interrupted(self, requeue: bool, reason: str) -> list[str]:
@@ -241,15 +323,19 @@ class RunStore:
                 )
         return ids
 
-    def sync_read_only(self, runs: dict[str, tuple[dict, str]]) -> None:
-        """Make the read-only done runs exactly `runs` (id -> (config, finished_at)); writable runs win ids."""
+    def sync_read_only(self, runs: dict[str, tuple]) -> None:
+        """Make the read-only done jobs exactly `runs` (id -> ReadOnlyEntry, or (config, finished_at) for a plain
+        run); writable jobs win ids."""
+        entries = {run_id: ReadOnlyEntry(*value) for run_id, value in runs.items()}
         with self._transaction() as conn:
-            stale = [row[0] for row in conn.execute("SELECT id FROM runs WHERE read_only = 1") if row[0] not in runs]
+            stale = [row[0] for row in conn.execute("SELECT id FROM runs WHERE read_only = 1") if row[0] not in entries]
             conn.executemany("DELETE FROM runs WHERE id = ?", [(run_id,) for run_id in stale])
             conn.executemany(
                 "INSERT INTO runs (id, config, status, stage, progress, created_at, started_at, finished_at, "
-                "read_only) VALUES (?, ?, 'done', 'done', 1, ?, ?, ?, 1) "
+                "read_only, kind, study_id, label) VALUES (?, ?, 'done', 'done', 1, ?, ?, ?, 1, ?, ?, ?) "
                 "ON CONFLICT (id) DO UPDATE SET config = excluded.config, created_at = excluded.created_at, "
-                "started_at = excluded.started_at, finished_at = excluded.finished_at WHERE runs.read_only = 1",
-                [(run_id, json.dumps(config), stamp, stamp, stamp) for run_id, (config, stamp) in runs.items()],
+                "started_at = excluded.started_at, finished_at = excluded.finished_at, kind = excluded.kind, "
+                "study_id = excluded.study_id, label = excluded.label WHERE runs.read_only = 1",
+                [(run_id, json.dumps(e.config), e.finished_at, e.finished_at, e.finished_at, e.kind, e.study_id,
+                  e.label) for run_id, e in entries.items()],
             )

@@ -1,4 +1,4 @@
-"""Worker processes: one 'spawn' process per running job, supervised by a thread of the server.
+"""Worker processes: one 'spawn' process per running job (a run or a study), supervised by a thread of the server.
 
 The server's event loop never computes. `JobManager` claims queued runs from the store (at most
 `max_concurrent_jobs` at once), starts `run_job` in a fresh process for each, terminates a process when
@@ -8,6 +8,7 @@ process dies, so a killed server leaves no orphan computing. Core's errors (Valu
 core.solver.SingularSystemError, whose message says what to change) end the run failed with their message.
 """
 
+import json
 import logging
 import multiprocessing
 import os
@@ -17,7 +18,7 @@ import traceback
 from multiprocessing.process import BaseProcess
 from pathlib import Path
 
-from app.jobs.store import RunStore, run_path
+from app.jobs.store import RunStore, StudyRun, run_path, study_run_id
 from core.pipeline import STAGES as PIPELINE_STAGES
 
 log = logging.getLogger(__name__)
@@ -74,29 +75,46 @@ def failure_message(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {message or 'no message'}"
 
 
-def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict) -> None:
-    """Process entry point: run the pipeline for one run and record done or failed in the store."""
+def _compute_study(run_id: str, run_dir: Path, config: dict, progress) -> list[StudyRun]:
+    """Run core.study into run_dir; the truncations' runs to record (id, config from its stats.json, label)."""
+    from core.config import StudyConfig
+    from core.study import run_study
+
+    document = run_study(StudyConfig.model_validate(config), run_dir, progress)
+    return [StudyRun(study_run_id(run_id, row["run"]), json.loads((run_dir / row["run"] / "stats.json").read_text())
+                     ["config"], row["run"]) for row in document["rows"]]
+
+
+def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict, kind: str = "run") -> None:
+    """Process entry point: run the pipeline (a run) or core.study (a study) into run_dir and record done
+    (with a study's runs) or failed in the store."""
     _exit_with_parent()
     store = RunStore(Path(db_path))
+    study_runs = []
     try:
         from core.config import RunConfig
         from core.pipeline import run_pipeline
 
         Path(run_dir).mkdir(parents=True, exist_ok=True)
-        run_pipeline(RunConfig.model_validate(config), Path(run_dir), _ProgressReporter(store, run_id, lease))
+        progress = _ProgressReporter(store, run_id, lease)
+        if kind == "study":
+            study_runs = _compute_study(run_id, Path(run_dir), config, progress)
+        else:
+            run_pipeline(RunConfig.model_validate(config), Path(run_dir), progress)
     except Exception as exc:
         traceback.print_exc()
         store.finish(run_id, lease, "failed", error=failure_message(exc)[:2000])
     else:
-        store.finish(run_id, lease, "done")
+        store.finish(run_id, lease, "done", study_runs=study_runs)
 
 
 class JobManager:
     """Starts queued runs in worker processes, at most max_concurrent of them at once."""
 
     def __init__(self, store: RunStore, runs_dir: Path, max_concurrent: int, threads: int | None = None,
-                 time_limit_s: float | None = None):
+                 time_limit_s: float | None = None, studies_dir: Path | None = None):
         self.store, self.runs_dir, self.max_concurrent, self.threads = store, runs_dir, max_concurrent, threads
+        self.studies_dir = studies_dir or Path(runs_dir).parent / "studies"
         self.time_limit_s = time_limit_s
         self._context = multiprocessing.get_context("spawn")
         self._processes: dict[str, tuple[BaseProcess, str, float]] = {}
@@ -176,11 +194,11 @@ class JobManager:
             claim = self.store.claim_next(self.max_concurrent)
             if claim is None:
                 return
-            run_id = claim.record.id
-            run_dir = run_path(self.runs_dir, run_id)
+            run_id, kind = claim.record.id, claim.record.kind
+            run_dir = run_path(self.studies_dir if kind == "study" else self.runs_dir, run_id)
             process = self._context.Process(
                 target=run_job,
-                args=(str(self.store.path), run_id, claim.lease, str(run_dir), claim.record.config),
+                args=(str(self.store.path), run_id, claim.lease, str(run_dir), claim.record.config, kind),
                 name=f"gaiarel-run-{run_id}",
                 daemon=False,
             )

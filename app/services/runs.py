@@ -12,7 +12,9 @@ import healpy
 import numpy as np
 from astropy.io import fits
 
-from app.jobs.store import ACTIVE_STATUSES, RunRecord, RunStore, is_valid_run_id, run_path
+from app.jobs.store import (
+    ACTIVE_STATUSES, LABEL_RE, ReadOnlyEntry, RunRecord, RunStore, is_valid_run_id, run_path, study_run_id,
+)
 from app.jobs.workers import JobManager
 from app.schemas import ErrorTable, RunCreate, RunCreated, RunDeletion, RunList, RunPublic, SkyMap
 from pydantic import ValidationError
@@ -30,6 +32,62 @@ def _nulls_for_missing(values: np.ndarray, missing: np.ndarray) -> list:
     return out.tolist()
 
 
+def job_folder(settings: Settings, record: RunRecord) -> Path:
+    """Where a job's artefacts live: a run's folder, a study's folder, or a study run's folder inside its study's
+    (the shipped folder for read-only jobs, DATA_DIR/runs or DATA_DIR/studies otherwise)."""
+    if record.study_id is not None:
+        if not (record.label and LABEL_RE.fullmatch(record.label)):
+            raise ValueError(f"run {record.id} has an invalid label {record.label!r}")
+        base = settings.static_runs_dir if record.read_only else settings.studies_dir
+        return run_path(base, record.study_id) / record.label
+    if record.read_only:
+        return run_path(settings.static_runs_dir, record.id)
+    return run_path(settings.studies_dir if record.kind == "study" else settings.runs_dir, record.id)
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        document = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        log.warning("skipping precomputed %s: %s", path.parent.name, exc)
+        return None
+    return document if isinstance(document, dict) else None
+
+
+def _stamp(path: Path) -> str:
+    return datetime.fromtimestamp(path.stat().st_mtime, timezone.utc).isoformat(timespec="milliseconds")
+
+
+def precomputed_entries(folder: Path) -> dict[str, ReadOnlyEntry]:
+    """The shipped jobs in folder: every <name>/stats.json is a run, every <name>/study.json a study whose
+    rows' run folders <name>/<label>/stats.json are its runs (id '<name>-<label>')."""
+    entries = {}
+    for child in sorted(folder.iterdir()) if folder.is_dir() else ():
+        if not is_valid_run_id(child.name):
+            continue
+        if (child / "stats.json").is_file():
+            stats = _read_json(child / "stats.json")
+            if stats is not None:
+                config = stats.get("config")
+                entries[child.name] = ReadOnlyEntry(config if isinstance(config, dict) else {},
+                                                    _stamp(child / "stats.json"))
+        elif (child / "study.json").is_file():
+            study = _read_json(child / "study.json")
+            if study is None:
+                continue
+            entries[child.name] = ReadOnlyEntry(study.get("config") or {}, _stamp(child / "study.json"), "study")
+            for row in study.get("rows") or ():
+                label = row.get("run") if isinstance(row, dict) else None
+                stats = child / str(label) / "stats.json"
+                if not (isinstance(label, str) and LABEL_RE.fullmatch(label) and stats.is_file()):
+                    continue
+                run_stats = _read_json(stats)
+                if run_stats is not None:
+                    entries[study_run_id(child.name, label)] = ReadOnlyEntry(
+                        run_stats.get("config") or {}, _stamp(stats), "run", child.name, label)
+    return entries
+
+
 class RunService:
     """The runs resource over the job store, the job manager and the artefact folders."""
 
@@ -37,43 +95,35 @@ class RunService:
         self.settings, self.store, self.manager = settings, store, manager
 
     def sync_precomputed(self) -> None:
-        """List every <static_runs_dir>/<name>/stats.json as a read-only done run."""
-        runs = {}
-        folder = self.settings.static_runs_dir
-        for child in sorted(folder.iterdir()) if folder.is_dir() else ():
-            stats = child / "stats.json"
-            if not (is_valid_run_id(child.name) and stats.is_file()):
-                continue
-            try:
-                config = json.loads(stats.read_text()).get("config") or {}
-            except (OSError, ValueError, AttributeError) as exc:
-                log.warning("skipping precomputed run %s: %s", child.name, exc)
-                continue
-            stamp = datetime.fromtimestamp(stats.stat().st_mtime, timezone.utc).isoformat(timespec="milliseconds")
-            runs[child.name] = (config if isinstance(config, dict) else {}, stamp)
-        self.store.sync_read_only(runs)
+        """List the shipped runs and studies of static_runs_dir as read-only done jobs."""
+        self.store.sync_read_only(precomputed_entries(self.settings.static_runs_dir))
 
     def create(self, run: RunCreate) -> RunCreated:
         """Queue a run: refused (422 naming the field and the limit) beyond the cost limits, 429 if the queue is full."""
+        return RunCreated(id=self.queue_job(lambda: validate_run_config(run.model_dump(), self.settings.cost_limits)))
+
+    def queue_job(self, validate, kind: str = "run") -> str:
+        """Queue a job (run or study) whose config validate() returns, checked against the cost limits (422
+        naming the field); 429 if the queue is full. Returns its id."""
         try:
-            config = validate_run_config(run.model_dump(), self.settings.cost_limits).model_dump(mode="json")
+            config = validate().model_dump(mode="json")
         except ValidationError as exc:
             raise InvalidInput.from_validation_error(exc) from None
-        record = self.store.add(uuid.uuid4().hex, config, max_queued=self.settings.max_queued_runs)
+        record = self.store.add(uuid.uuid4().hex, config, max_queued=self.settings.max_queued_runs, kind=kind)
         if record is None:
-            raise QueueFull(f"{self.settings.max_queued_runs} runs are already queued (limit max_queued_runs); "
+            raise QueueFull(f"{self.settings.max_queued_runs} jobs are already queued (limit max_queued_runs); "
                             f"retry in {self.settings.retry_after_s} s", self.settings.retry_after_s)
         self.manager.wake()
-        return RunCreated(id=record.id)
+        return record.id
 
     def page(self, offset: int, limit: int) -> RunList:
         """Runs, newest first."""
         records, count = self.store.page(offset, limit)
-        return RunList(data=[_public(record) for record in records], count=count)
+        return RunList(data=[public_run(record) for record in records], count=count)
 
     def get(self, run_id: str) -> RunPublic:
         """One run's state."""
-        return _public(self._record(run_id))
+        return public_run(self._record(run_id))
 
     def status_counts(self) -> dict[str, int]:
         """Number of runs in each status."""
@@ -84,12 +134,20 @@ class RunService:
         record = self._record(run_id)
         if record.read_only:
             raise Conflict(f"run {run_id} is precomputed and read-only")
-        if record.status in ACTIVE_STATUSES and self.manager.cancel(run_id):
-            return RunDeletion(id=run_id, action="cancelled")
-        if self.store.delete(run_id):  # also when it finished while we tried to cancel it
-            shutil.rmtree(run_path(self.settings.runs_dir, run_id), ignore_errors=True)
-            return RunDeletion(id=run_id, action="removed")
-        raise Conflict(f"run {run_id} changed state; retry")
+        if record.study_id is not None:
+            raise Conflict(f"run {run_id} is part of study {record.study_id}; DELETE /api/studies/{record.study_id}")
+        return RunDeletion(id=run_id, action=self.cancel_or_remove(record))
+
+    def cancel_or_remove(self, record: RunRecord) -> str:
+        """Cancel an active writable job ('cancelled'), or remove a finished one with its folder ('removed')."""
+        if record.read_only:
+            raise Conflict(f"{record.kind} {record.id} is precomputed and read-only")
+        if record.status in ACTIVE_STATUSES and self.manager.cancel(record.id):
+            return "cancelled"
+        if self.store.delete(record.id):  # also when it finished while we tried to cancel it
+            shutil.rmtree(job_folder(self.settings, record), ignore_errors=True)
+            return "removed"
+        raise Conflict(f"{record.kind} {record.id} changed state; retry")
 
     def stats(self, run_id: str) -> dict:
         """The stats.json document of a done run."""
@@ -123,7 +181,7 @@ class RunService:
         )
 
     def _record(self, run_id: str) -> RunRecord:
-        record = self.store.get(run_id) if is_valid_run_id(run_id) else None
+        record = self.store.get(run_id, kind="run") if is_valid_run_id(run_id) else None
         if record is None:
             raise NotFound(f"no run {run_id!r}")
         return record
@@ -132,12 +190,14 @@ class RunService:
         record = self._record(run_id)
         if record.status != "done":
             raise Conflict(f"run {run_id} is {record.status}, not done")
-        base = self.settings.static_runs_dir if record.read_only else self.settings.runs_dir
-        path = run_path(base, run_id) / name
+        path = job_folder(self.settings, record) / name
         if not path.is_file():
             raise NotFound(f"run {run_id} has no {name}")
         return path
 
 
-def _public(record: RunRecord) -> RunPublic:
-    return RunPublic(**asdict(record))
+def public_run(record: RunRecord) -> RunPublic:
+    """A run record as the API shows it."""
+    fields = asdict(record)
+    del fields["kind"]
+    return RunPublic(**fields)

@@ -1,7 +1,7 @@
 """Browser fixtures: headless Debian Chromium driven by Playwright against a real `gaiarel serve` subprocess.
 
-The server lists the repository's precomputed runs (static/runs) and keeps its jobs in a temporary
-DATA_DIR. Every page records console errors, uncaught exceptions and requests leaving the server's origin
+The server lists the shipped runs (the package data app/data/runs, its default) and keeps its jobs in a
+temporary DATA_DIR. Every page records console errors, uncaught exceptions and requests leaving the server's origin
 (the dashboard must work offline: no CDN); a test fails on any of them, or on a traceback in the server log.
 """
 
@@ -9,9 +9,14 @@ import shutil
 
 import pytest
 
+from app.precompute import STUDY_NAME
+from app.settings import PACKAGED_STATIC_RUNS_DIR
 from tests.app.conftest import REPO, LiveServer
 
-STATIC_RUNS = REPO / "static" / "runs"
+STATIC_RUNS = PACKAGED_STATIC_RUNS_DIR
+# Shipped runs the tests open: truncations of the shipped study (run id '<study>-<label>').
+JUPITER_RUN = f"{STUDY_NAME}-jupiter"
+FICTITIOUS_RUN = f"{STUDY_NAME}-extra-1"
 SCREENSHOTS = REPO / "test-output"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run"]
@@ -36,8 +41,8 @@ def browser():
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     """The service with the shipped precomputed runs (read-only) and a fresh job store."""
-    if not (STATIC_RUNS / "jupiter" / "stats.json").is_file():
-        pytest.skip("static/runs holds no precomputed runs (run `gaiarel precompute`)")
+    if not (STATIC_RUNS / STUDY_NAME / "jupiter" / "stats.json").is_file():
+        pytest.skip("app/data/runs holds no shipped study (run `gaiarel precompute`)")
     tmp = tmp_path_factory.mktemp("e2e")
     server = LiveServer(tmp / "data", {"GAIAREL_STATIC_RUNS_DIR": str(STATIC_RUNS)}, tmp / "server.log").start()
     yield server

@@ -7,7 +7,7 @@ each page go to test-output/.
 import re
 
 from tests.app.conftest import wait_status
-from tests.e2e.conftest import LOAD_TIMEOUT_MS, REDRAW_TIMEOUT_MS, SCREENSHOTS
+from tests.e2e.conftest import FICTITIOUS_RUN, JUPITER_RUN, LOAD_TIMEOUT_MS, REDRAW_TIMEOUT_MS, SCREENSHOTS
 
 # The data of every ColumnDataSource in the document, as one string (changes whenever a plot is redrawn).
 PLOT_DATA_JS = """() => {
@@ -64,7 +64,7 @@ def test_every_page_loads_with_a_bokeh_plot(page, server):
     page.locator(".gaiarel-encounter-summary", has_text="25.46").wait_for(timeout=REDRAW_TIMEOUT_MS)
     page.screenshot(path=SCREENSHOTS / "dashboard-encounter.png", full_page=True)
     open_tab(page, "Runs")
-    page.locator(".gaiarel-runs-table", has_text="fictitious-deflector").wait_for(timeout=REDRAW_TIMEOUT_MS)
+    page.locator(".gaiarel-runs-table", has_text=FICTITIOUS_RUN).wait_for(timeout=REDRAW_TIMEOUT_MS)
     page.locator(".gaiarel-runs-table .slick-row").first.wait_for(state="visible", timeout=REDRAW_TIMEOUT_MS)
     assert page.locator(".gaiarel-runs-table .slick-row").count() >= 7  # a Bokeh DataTable of the runs
     page.screenshot(path=SCREENSHOTS / "dashboard-runs.png", full_page=True)
@@ -91,11 +91,11 @@ def test_changing_the_declination_redraws_the_track(page, server):
 def test_a_precomputed_run_maps(page, server):
     open_dashboard(page, server)
     open_tab(page, "Results")
-    assert select_run(page, "jupiter") > 5000
+    assert select_run(page, JUPITER_RUN) > 5000
     page.locator(".gaiarel-results-parameter select").select_option("parallax_uas")
     page.wait_for_function(
         """() => Bokeh.documents.some((doc) => [...doc.all_models].some(
-             (m) => m.type === "Figure" && m.title && m.title.text === "jupiter: median parallax_uas"))""",
+             (m) => m.type === "Figure" && m.title && m.title.text === "%s: median parallax_uas"))""" % JUPITER_RUN,
         timeout=REDRAW_TIMEOUT_MS)
     page.screenshot(path=SCREENSHOTS / "dashboard-results-jupiter.png", full_page=True)
 

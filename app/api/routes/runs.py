@@ -5,12 +5,10 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query, Request, Response
 from fastapi.responses import FileResponse
 
-from app.api.deps import RunServiceDep, TokenDep
+from app.api.deps import MAX_OFFSET, PageDep, RunServiceDep, TokenDep
 from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
 from app.jobs.store import RUN_ID_RE
 from app.schemas import ErrorTable, MapParameter, RunCreate, RunCreated, RunDeletion, RunList, RunPublic, SkyMap, Stats
-
-MAX_OFFSET = 2**31 - 1
 
 router = APIRouter(prefix="/runs", tags=["runs"], responses=PROBLEM_RESPONSES)
 
@@ -31,13 +29,9 @@ def create_run(run: RunCreate, service: RunServiceDep, request: Request, respons
 
 
 @router.get("", response_model=RunList)
-def list_runs(
-    service: RunServiceDep,
-    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-) -> RunList:
+def list_runs(service: RunServiceDep, page: PageDep) -> RunList:
     """Runs, newest first, precomputed ones included."""
-    return service.page(offset, limit)
+    return service.page(page.offset, page.limit)
 
 
 @router.get("/{run_id}", response_model=RunPublic)
