@@ -38,6 +38,7 @@ from core.grem.source import time_since_epoch_yr
 from core.observations import occulted_transits
 from core.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
 from core.pipeline import no_progress, write_run
+from core.solver import CONDITION_LIMIT
 from core.scanning import ScanningLaw
 from core.transits import find_transits
 from core.truth import observing_period, truth_catalogue
@@ -48,7 +49,6 @@ CHUNK_SIZE = 1 << 18
 # Default sampling of the infinite-limit integrals (nodes per day of the uniform midpoint grid).
 NODES_PER_DAY = 4.0
 # Normal matrices with a larger condition number are not solved (the AGIS-lite preconditioner's threshold).
-MAX_CONDITION = 1e12
 FITTED_WITHOUT_PARALLAX = (0, 1, 3, 4)
 SCAN_ANGLE_SOURCES = ("law", "random")
 
@@ -123,7 +123,7 @@ def solve_normal_equations(normal, rhs, n_obs, fit_parallax=True):
     b = rhs[:, fitted]
     solvable = n_obs >= fitted.size
     if solvable.any():
-        solvable[solvable] = np.linalg.cond(a[solvable]) < MAX_CONDITION
+        solvable[solvable] = np.linalg.cond(a[solvable]) < CONDITION_LIMIT
     a[~solvable] = np.eye(fitted.size)
     b[~solvable] = 0.0
     errors = np.zeros_like(rhs)

@@ -54,8 +54,8 @@ from scipy.spatial import cKDTree
 
 from core.constants import ARCSEC, DEG, MAS
 from core.grem.source import normal_triad, unit
+from core.vocabulary import CATALOG_NAMES
 
-CATALOG_NAMES = ("gaia-bright", "uniform")
 
 GAIA_DR3_EPOCH_JYR = 2016.0
 HIPPARCOS_EPOCH_JYR = 1991.25

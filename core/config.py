@@ -20,12 +20,10 @@ from pydantic import (
 )
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from core.catalog import CATALOG_NAMES  # noqa: F401  (re-exported: the REST schema takes names only)
-from core.constants import DEFAULT_BODIES
 from core.cost import CostLimits, cost_problems
 
-# Effects that can be left out of the fitting (truncated) model.
-EFFECTS = DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
+from core.vocabulary import CATALOG_NAMES, EFFECTS  # noqa: F401  (re-exported for the REST schemas)
+
 Effect = Literal[EFFECTS]
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from jplephem.exceptions import OutOfRangeError
 from jplephem.spk import SPK
 
-from core.constants import SECONDS_PER_DAY
+from core.constants import JD_J2000, SECONDS_PER_DAY
 from core.time import jd_to_iso
 
 # NAIF integer codes: planet centres where the kernel has them, barycentres for the giant planets
@@ -224,7 +224,7 @@ class FictitiousBody:
     gm_km3_s2: float
     position_km: tuple
     velocity_kms: tuple = (0.0, 0.0, 0.0)
-    t_ref_jd: float = 2_451_545.0
+    t_ref_jd: float = JD_J2000
 
     def state(self, t_jd):
         """BCRS position (km) and velocity (km/s), arrays (..., 3)."""

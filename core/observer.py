@@ -7,7 +7,7 @@ The velocity is the exact time derivative of that expression (|v| ~ 30.5-30.6 km
 
 import numpy as np
 
-from core.constants import L2_DISTANCE_KM, OBLIQUITY_J2000_RAD, SECONDS_PER_DAY
+from core.constants import JD_J2000, L2_DISTANCE_KM, OBLIQUITY_J2000_RAD, SECONDS_PER_DAY
 
 # ICRS unit vector of the ecliptic north pole (J2000 obliquity).
 ECLIPTIC_POLE_ICRS = np.array([0.0, -np.sin(OBLIQUITY_J2000_RAD), np.cos(OBLIQUITY_J2000_RAD)])
@@ -17,7 +17,7 @@ class GaiaLikeObserver:
     """Observer at `distance_km` beyond the Earth on the Sun-Earth line, with an optional Lissajous term."""
 
     def __init__(self, eph, distance_km=L2_DISTANCE_KM, lissajous_amplitude_km=(0.0, 0.0),
-                 lissajous_period_days=180.0, lissajous_t0_jd=2_451_545.0):
+                 lissajous_period_days=180.0, lissajous_t0_jd=JD_J2000):
         self.eph = eph
         self.distance_km = float(distance_km)
         self.lissajous_amplitude_km = tuple(float(a) for a in lissajous_amplitude_km)

@@ -33,11 +33,10 @@ from core.stats import PARAMETERS, error_statistics, parallax_zero_point_decisio
 from core.synthesis import ModelSet, state_grid, synthesise
 from core.transits import find_transits
 from core.truth import observing_period, truth_catalogue
+from core.vocabulary import STAGES  # noqa: F401  (re-exported: the stages run_pipeline reports)
 
 # Version of the run-folder layout and of stats.json's keys; readers check it (shipped runs must match).
 SCHEMA_VERSION = 2
-# The stages reported to progress(stage, fraction), in order.
-STAGES = ("catalogue", "transits", "synthesis", "solve", "secondaries", "statistics", "write")
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
 ITERATIVE_START_SIGMA_UAS = 1000.0
 ITERATIVE_MAX_OUTER = 10

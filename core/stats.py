@@ -7,7 +7,8 @@ lists so that the results go straight into stats.json.
 
 import numpy as np
 
-PARAMETERS = ("ra_cosdec_uas", "dec_uas", "parallax_uas", "pmra_uas_yr", "pmdec_uas_yr")
+from core.vocabulary import PARAMETERS
+
 PARALLAX_COLUMN = PARAMETERS.index("parallax_uas")
 
 # Thresholds of E%(kappa): uas for positions and parallax, uas/yr for proper motions.

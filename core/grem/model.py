@@ -17,8 +17,8 @@ from core.grem.aberration import classical_aberration, relativistic_aberration
 from core.grem.deflection import monopole_deflection, occulted, quadrupole_deflection
 from core.grem.source import normal_triad
 from core.vectors import norm
+from core.vocabulary import EFFECTS  # noqa: F401  (the effects a model can leave out)
 
-EFFECTS = const.DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
 
 # Observations processed per block: bounds the temporaries to ~1 GB whatever the input size.
 CHUNK_SIZE = 1 << 19

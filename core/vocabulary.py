@@ -1,0 +1,13 @@
+"""The names the whole product shares, in one light module (no numerics imported): the effects a model can
+leave out, the built-in catalogues, the five astrometric parameters of the errors, and the stages of a run."""
+
+from core.constants import DEFAULT_BODIES
+
+# Effects that can be left out of the fitting (truncated) model: the ten monopoles, then the switches.
+EFFECTS = DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
+# Built-in catalogues (a file path is accepted too).
+CATALOG_NAMES = ("gaia-bright", "uniform")
+# Error columns in uas and uas/yr, in this order everywhere (stats.json, errors.fits, maps).
+PARAMETERS = ("ra_cosdec_uas", "dec_uas", "parallax_uas", "pmra_uas_yr", "pmdec_uas_yr")
+# The stages a run reports to progress(stage, fraction), in order.
+STAGES = ("catalogue", "transits", "synthesis", "solve", "secondaries", "statistics", "write")
