@@ -12,10 +12,10 @@ import param
 
 from app.dashboard import compute, plots
 from app.dashboard.collect import ApiClient, ApiError, download_links
-from core.catalog import CATALOG_NAMES
-from core.config import EFFECTS, ExtraDeflector
+from core.compare import convergence_line
+from core.config import ExtraDeflector
 from core.constants import DEFAULT_BODIES
-from core.stats import PARAMETERS
+from core.vocabulary import CATALOG_NAMES, EFFECTS, PARAMETERS
 
 pn.extension(notifications=False)
 
@@ -242,6 +242,12 @@ def zero_point_text(stats: dict) -> str:
     return f"{text} ({note})" if note else text
 
 
+def solver_text(stats: dict) -> str:
+    """How the run's solve ended, in bold when it stopped at its iteration cap ('' when not recorded)."""
+    line = convergence_line(stats)
+    return f"**{line}**" if line and not stats["converged"] else line
+
+
 def _deflectors_text(deflectors: list[dict]) -> str:
     return "".join(f"; extra deflector {d['mass_mjup']:g} M_J at ({d['x_au']:g}, {d['y_au']:g}, {d['z_au']:g}) au"
                    for d in deflectors)
@@ -330,7 +336,7 @@ class ResultsPage(param.Parameterized):
             f"{_deflectors_text(config.get('extra_deflectors') or [])}; "
             f"period {config.get('start', '?')} .. {config.get('end', '?')}\n\n"
             f"**max |error| = {stats['max_abs_error']:.4f} µas** (raw {stats.get('max_abs_error_raw', float('nan')):.4f}); "
-            f"{zero_point_text(stats)}")
+            f"{zero_point_text(stats)}\n\n{solver_text(stats)}")
         self.links.object = "Download: " + " · ".join(
             f"[{label}]({url})" for label, url in download_links(self.run, MAP_PARAMETERS))
         self.table.object = plots.e_percent_table(stats)

@@ -232,3 +232,14 @@ def test_run_form_posts_its_fields_and_shows_422_problems():
 ])
 def test_results_say_whether_the_zero_point_was_removed(stats, text):
     assert zero_point_text(stats) == text
+
+
+def test_solver_line_warns_when_the_solve_stopped_at_its_cap():
+    from app.dashboard.pages import solver_text
+
+    done = {"converged": True, "criterion_value_uas": 8e-5, "tolerance_uas": 1e-4, "iterations": 39,
+            "convergence_criterion": "max |frame-free change|"}
+    capped = {**done, "converged": False, "criterion_value_uas": 3e-3, "iterations": 200}
+    assert solver_text(done).startswith("solver converged in 39 iterations")
+    assert solver_text(capped).startswith("**WARNING: the solver did NOT converge") and "200 iterations" in solver_text(capped)
+    assert solver_text({"E_percent": []}) == ""  # analytic runs have no solver record
