@@ -20,8 +20,8 @@ def _run_precompute(args):
     if args.only == []:
         raise ValueError("--only: give at least one effect (default: every effect)")
     precompute(Path(args.out), sources=args.sources, start=args.start, end=args.end, only=args.only,
-               top=args.top_sources, seed=args.seed, keep_full=args.keep_full and Path(args.keep_full),
-               argv=args.command_line, progress=_progress_bar())
+               top=args.top_sources, seed=args.seed, primary_sources=args.primary_sources,
+               keep_full=args.keep_full and Path(args.keep_full), argv=args.command_line, progress=_progress_bar())
 
 
 def main(argv=None):
@@ -47,6 +47,8 @@ def main(argv=None):
     p.add_argument("--start", default=None, help="start of the observations, ISO TDB (default 2014-01-01T00:00)")
     p.add_argument("--end", default=None, help="end of the observations, ISO TDB (default 2019-01-01T00:00)")
     p.add_argument("--seed", type=int, default=0, help="catalogue and primaries seed (default 0)")
+    p.add_argument("--primary-sources", type=int, default=None,
+                   help="at most this many sources determine the attitude (default 200000; fewer need less memory)")
     p.add_argument("--top-sources", type=int, default=DEFAULT_TOP_SOURCES,
                    help=f"per-source errors shipped per run: the most affected (default {DEFAULT_TOP_SOURCES})")
     p.add_argument("--keep-full", default=None, metavar="DIR",

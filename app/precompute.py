@@ -116,6 +116,7 @@ def folder_bytes(folder: Path) -> int:
 
 def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None = None, end: str | None = None,
                only: list[str] | None = None, top: int = DEFAULT_TOP_SOURCES, seed: int = 0,
+               primary_sources: int | None = None,
                keep_full: Path | None = None, argv: list[str] | None = None, progress=None, report=print) -> dict:
     """Compute the shipped study and the analytic Jupiter run, reduce them and replace `out` with them.
 
@@ -129,9 +130,10 @@ def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None =
         raise ValueError(f"--top-sources must be >= 1, got {top}")
     if sources < 1:
         raise ValueError(f"--sources must be >= 1, got {sources}")
-    period = {key: value for key, value in (("start", start), ("end", end)) if value is not None}
+    optional = {key: value for key, value in (("start", start), ("end", end), ("primary_sources", primary_sources))
+                if value is not None}
     config = StudyConfig(sources=sources, catalog="uniform", only=list(EFFECTS) if only is None else only,
-                         extra_deflectors=[FICTITIOUS_DEFLECTOR], seed=seed, **period)
+                         extra_deflectors=[FICTITIOUS_DEFLECTOR], seed=seed, **optional)
     analytic_config = AnalyticConfig(sources=sources, catalog="uniform", missing=["jupiter"], seed=seed,
                                      start=config.start, end=config.end)
     out = Path(out)

@@ -16,7 +16,7 @@ from core.stats import PARAMETERS
 
 TOP = 300
 SMALL = ["--sources", "2000", "--start", "2014-01-01T00:00", "--end", "2014-07-01T00:00", "--only", "jupiter,sun",
-         "--top-sources", str(TOP)]
+         "--top-sources", str(TOP), "--primary-sources", "1500"]
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +40,7 @@ def test_layout(shipped):
     extra = study["rows"][2]["extra_deflectors"][0]
     assert {key: extra[key] for key in FICTITIOUS_DEFLECTOR} == FICTITIOUS_DEFLECTOR
     assert study["config"]["catalog"] == "uniform" and study["config"]["sources"] == 2000
+    assert study["config"]["primary_sources"] == 1500
     assert study["provenance"]["command"].startswith("gaiarel precompute --sources 2000")
     assert (out / STUDY_NAME / "study.csv").is_file()
     runs = [out / STUDY_NAME / row["run"] for row in study["rows"]] + [out / ANALYTIC_NAME]
