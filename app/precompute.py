@@ -35,6 +35,7 @@ STUDY_NAME = "truncations"
 ANALYTIC_NAME = "analytic-jupiter"
 DEFAULT_SOURCES = 1_000_000
 DEFAULT_TOP_SOURCES = 2000
+SIZE_BUDGET_BYTES = 60e6  # what the package may carry (tests/app/test_shipped_runs.py checks it too)
 # The fictitious deflector of the shipped study: 1000 Jupiter masses at rest 100 au above the equator.
 FICTITIOUS_DEFLECTOR = {"mass_mjup": 1000.0, "x_au": 0.0, "y_au": 0.0, "z_au": 100.0}
 PROVENANCE_PACKAGES = ("gaiarel", "numpy", "scipy", "numba", "healpy", "astropy", "jplephem", "pydantic",
@@ -169,5 +170,7 @@ def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None =
             raise
     size = folder_bytes(out)
     wall = time.perf_counter() - started
-    report(f"shipped {out}: {size / 1e6:.1f} MB, {wall:.1f} s in all")
+    report(f"shipped {out}: {size / 1e6:.1f} MB, {wall:.1f} s in all; table: {out / STUDY_NAME / 'study.csv'}")
+    if size > SIZE_BUDGET_BYTES:
+        report(f"warning: the shipped runs exceed the {SIZE_BUDGET_BYTES / 1e6:.0f} MB budget; use fewer --top-sources")
     return {"study": study, "analytic": analytic, "bytes": size, "wall_time_s": wall}

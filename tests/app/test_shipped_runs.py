@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from astropy.table import Table
 
+from app.precompute import SIZE_BUDGET_BYTES
 from app.services.runs import job_folder, precomputed_entries
 from app.settings import PACKAGED_STATIC_RUNS_DIR, Settings
 from app.jobs.store import RunRecord
 from core.pipeline import SCHEMA_VERSION
 from core.stats import PARAMETERS
 
-SIZE_BUDGET_BYTES = 60e6
 ENTRIES = precomputed_entries(PACKAGED_STATIC_RUNS_DIR)
 SETTINGS = Settings(data_dir="/nonexistent", static_runs_dir=PACKAGED_STATIC_RUNS_DIR)
 
