@@ -9,7 +9,7 @@ import shutil
 
 import pytest
 
-from app.precompute import STUDY_NAME
+from app.precompute import ANALYTIC_NAME, STUDY_NAME
 from app.settings import PACKAGED_STATIC_RUNS_DIR
 from tests.app.conftest import REPO, LiveServer
 
@@ -17,6 +17,7 @@ STATIC_RUNS = PACKAGED_STATIC_RUNS_DIR
 # Shipped runs the tests open: truncations of the shipped study (run id '<study>-<label>').
 JUPITER_RUN = f"{STUDY_NAME}-jupiter"
 FICTITIOUS_RUN = f"{STUDY_NAME}-extra-1"
+ANALYTIC_RUN = ANALYTIC_NAME
 SCREENSHOTS = REPO / "test-output"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run"]

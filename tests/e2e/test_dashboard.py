@@ -7,7 +7,7 @@ each page go to test-output/.
 import re
 
 from tests.app.conftest import wait_status
-from tests.e2e.conftest import FICTITIOUS_RUN, JUPITER_RUN, LOAD_TIMEOUT_MS, REDRAW_TIMEOUT_MS, SCREENSHOTS
+from tests.e2e.conftest import ANALYTIC_RUN, FICTITIOUS_RUN, JUPITER_RUN, LOAD_TIMEOUT_MS, REDRAW_TIMEOUT_MS, SCREENSHOTS
 
 # The data of every ColumnDataSource in the document, as one string (changes whenever a plot is redrawn).
 PLOT_DATA_JS = """() => {
@@ -92,6 +92,8 @@ def test_a_precomputed_run_maps(page, server):
     open_dashboard(page, server)
     open_tab(page, "Results")
     assert select_run(page, JUPITER_RUN) > 5000
+    # the shipped analytic Jupiter run is its counterpart: solver vs analytic from the first start
+    page.get_by_text("Solver vs analytic:").filter(has_text=ANALYTIC_RUN).wait_for(timeout=LOAD_TIMEOUT_MS)
     page.locator(".gaiarel-results-parameter select").select_option("parallax_uas")
     page.wait_for_function(
         """() => Bokeh.documents.some((doc) => [...doc.all_models].some(
