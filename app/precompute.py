@@ -161,7 +161,8 @@ def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None =
             shipped_study = {**study, "provenance": {**shipped, "wall_time_s": round(study_s, 1)}}
             (study_dir / "study.json").write_text(json.dumps(shipped_study, indent=1))
             shutil.copy2(full / STUDY_NAME / "study.csv", study_dir / "study.csv")
-            ship_run(full / ANALYTIC_NAME, staging / ANALYTIC_NAME, top, {**shipped, "wall_time_s": round(analytic_s, 1)})
+            ship_run(full / ANALYTIC_NAME, staging / ANALYTIC_NAME, top,
+                     {**shipped, "wall_time_s": round(analytic_s, 1)})
             if out.exists():
                 shutil.rmtree(out)
             os.replace(staging, out)

@@ -7,7 +7,9 @@ each page go to test-output/.
 import re
 
 from tests.app.conftest import wait_status
-from tests.e2e.conftest import ANALYTIC_RUN, FICTITIOUS_RUN, JUPITER_RUN, LOAD_TIMEOUT_MS, REDRAW_TIMEOUT_MS, SCREENSHOTS
+from tests.e2e.conftest import (
+    ANALYTIC_RUN, FICTITIOUS_RUN, JUPITER_RUN, LOAD_TIMEOUT_MS, REDRAW_TIMEOUT_MS, SCREENSHOTS,
+)
 
 # The data of every ColumnDataSource in the document, as one string (changes whenever a plot is redrawn).
 PLOT_DATA_JS = """() => {
