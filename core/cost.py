@@ -45,6 +45,10 @@ BYTES_PER_SOURCE = 1e3
 BYTES_PER_SYSTEM_OBSERVATION = 170.0
 BYTES_PER_STORED_OBSERVATION = 30.0
 BYTES_PER_ATTITUDE_COEFFICIENT = 280.0  # per axis: (11 + 1) band rows x 8 bytes, twice, and vectors
+# Each further truncation of a study: its residuals (2 x float64 per observation in the system) and its
+# errors (5 x float64 per source).
+BYTES_PER_TRUNCATION_OBSERVATION = 16.0
+BYTES_PER_TRUNCATION_SOURCE = 40.0
 # Sources observed and solved per batch once the attitude is known (core.pipeline.solve_secondaries).
 SECONDARY_BATCH_SOURCES = 50_000
 
@@ -113,8 +117,12 @@ def estimate_cost(config) -> RunCost:
         knot_seconds = config.knot_seconds or automatic_knot_seconds(per_source * primaries, days * SECONDS_PER_DAY)
         coefficients = max(math.ceil(days * SECONDS_PER_DAY / knot_seconds), 1) + 3
         per_knot = rate * knot_seconds
+    # A study refits k truncations on the same observations: k residual vectors (AL, AC) per system
+    # observation and k error tables instead of one (core.study; a plain run has k = 1).
+    extra = len(config.truncations()) - 1 if hasattr(config, "truncations") else 0
     memory = (BASE_BYTES + BYTES_PER_SOURCE * config.sources + BYTES_PER_SYSTEM_OBSERVATION * in_system
-              + BYTES_PER_STORED_OBSERVATION * observations + BYTES_PER_ATTITUDE_COEFFICIENT * 3 * coefficients)
+              + BYTES_PER_STORED_OBSERVATION * observations + BYTES_PER_ATTITUDE_COEFFICIENT * 3 * coefficients
+              + extra * (BYTES_PER_TRUNCATION_OBSERVATION * in_system + BYTES_PER_TRUNCATION_SOURCE * config.sources))
     return RunCost(days, observations, per_source, in_system, knot_seconds, coefficients, per_knot, memory)
 
 

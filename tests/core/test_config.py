@@ -207,3 +207,15 @@ def test_automatic_knot_seconds_aims_at_100_observations_per_interval_within_the
     assert automatic_knot_seconds(1e6, 1e8) == pytest.approx(AUTOMATIC_OBSERVATIONS_PER_KNOT / 0.01)
     assert automatic_knot_seconds(1.0, 1e8) == KNOT_SECONDS_RANGE[1]
     assert automatic_knot_seconds(1e12, 1e8) == KNOT_SECONDS_RANGE[0]
+
+
+def test_a_study_is_priced_with_its_truncations():
+    from core.config import StudyConfig
+    from core.cost import BYTES_PER_TRUNCATION_OBSERVATION, BYTES_PER_TRUNCATION_SOURCE
+
+    common = dict(sources=100_000, catalog="uniform")
+    one, study = estimate_cost(RunConfig(**common)), estimate_cost(StudyConfig(**common))
+    truncations = len(StudyConfig(**common).truncations())
+    expected = (truncations - 1) * (BYTES_PER_TRUNCATION_OBSERVATION * one.system_observations
+                                    + BYTES_PER_TRUNCATION_SOURCE * common["sources"])
+    assert truncations == 12 and study.memory_bytes - one.memory_bytes == pytest.approx(expected)
