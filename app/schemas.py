@@ -5,9 +5,10 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from core.config import CATALOG_NAMES, RunConfig, StudyConfig
+from core.vocabulary import PARAMETERS
 
 RunStatus = Literal["queued", "running", "done", "failed", "cancelled"]
-MapParameter = Literal["ra_cosdec_uas", "dec_uas", "parallax_uas", "pmra_uas_yr", "pmdec_uas_yr"]
+MapParameter = Literal[PARAMETERS]
 
 
 # --- problems (RFC 9457) ---------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from app.jobs.store import RunStore, StudyRun, run_path, study_run_id
-from core.pipeline import STAGES as PIPELINE_STAGES
+from core.vocabulary import STAGES as PIPELINE_STAGES
 
 log = logging.getLogger(__name__)
 
