@@ -160,3 +160,18 @@ def test_study_prints_its_table(tmp_path, capsys):
     rows = json.loads((out / "study.json").read_text())["rows"]
     assert [r["label"] for r in rows] == ["jupiter", "earth", "saturn+uranus"]
     assert (out / "jupiter" / "stats.json").is_file() and (out / "study.csv").is_file()
+
+
+def test_study_row_equals_a_separate_solve_through_the_cli(tmp_path):
+    import numpy as np
+    from astropy.table import Table
+
+    from core.cli import main
+
+    common = ["--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00", "--seed", "5"]
+    assert main(["study", *common, "--only", "jupiter,venus", "--out", str(tmp_path / "study")]) == 0
+    for effect in ("jupiter", "venus"):
+        assert main(["solve", *common, "--missing", effect, "--out", str(tmp_path / effect)]) == 0
+        a, b = Table.read(tmp_path / "study" / effect / "errors.fits"), Table.read(tmp_path / effect / "errors.fits")
+        for name in ("d_ra_cosdec_uas", "d_dec_uas", "d_parallax_uas", "d_pmra_uas_yr", "d_pmdec_uas_yr"):
+            assert np.nanmax(np.abs(np.asarray(a[name]) - np.asarray(b[name]))) < 1e-6
