@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.stats import PARAMETERS
+from core import runfolder
+from core.vocabulary import PARAMETERS
 
 STUDY_NAME = "truncations"
 ANALYTIC_NAME = "analytic-jupiter"
@@ -94,19 +95,19 @@ def ship_run(full_dir: Path, out_dir: Path, top: int, shipped_provenance: dict) 
     from core.skymap import UNITS
 
     out_dir = Path(out_dir)
-    (out_dir / "maps").mkdir(parents=True, exist_ok=True)
+    runfolder.map_path(out_dir, PARAMETERS[0]).parent.mkdir(parents=True, exist_ok=True)
     for name in PARAMETERS:
-        values = hp.read_map(full_dir / "maps" / f"{name}.fits", nest=False, dtype=np.float64)
-        hp.write_map(out_dir / "maps" / f"{name}.fits", values.astype(np.float32), nest=False, dtype=np.float32,
+        values = runfolder.read_parameter_map(full_dir, name)
+        hp.write_map(runfolder.map_path(out_dir, name), values.astype(np.float32), nest=False, dtype=np.float32,
                      coord="C", column_names=[name], column_units=[UNITS[name]], overwrite=True)
-    rows = top_source_rows(full_dir / "errors.fits", top)
-    rows.write(out_dir / "errors.fits", format="fits", overwrite=True)
-    stats = json.loads((full_dir / "stats.json").read_text())
+    rows = top_source_rows(runfolder.errors_path(full_dir), top)
+    rows.write(runfolder.errors_path(out_dir), format="fits", overwrite=True)
+    stats = runfolder.read_stats(full_dir)
     stats["shipped_sources"] = len(rows)
     stats["shipped_selection"] = (f"the {len(rows)} sources with the largest max |error| over the five parameters "
                                   f"(of {stats.get('n_sources')}); `gaiarel precompute` regenerates the full table")
     stats["provenance"] = shipped_provenance
-    (out_dir / "stats.json").write_text(json.dumps(stats, indent=1))
+    runfolder.stats_path(out_dir).write_text(json.dumps(stats, indent=1))
     return stats
 
 

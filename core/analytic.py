@@ -37,7 +37,8 @@ from core.grem import RelativityModel, coordinate_direction, normal_triad, solar
 from core.grem.source import time_since_epoch_yr
 from core.observations import occulted_transits
 from core.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
-from core.pipeline import no_progress, write_run
+from core.pipeline import no_progress
+from core.runfolder import write_run
 from core.solver import CONDITION_LIMIT
 from core.scanning import ScanningLaw
 from core.transits import find_transits

@@ -214,7 +214,8 @@ def _run_analytic(args):
 
 
 def _run_compare(args):
-    from core.compare import compare_runs, format_comparison, load_run
+    from core.compare import compare_runs, format_comparison
+    from core.runfolder import load_run
 
     if args.top < 1:
         raise ValueError(f"--top must be at least 1, got {args.top}")

@@ -1,31 +1,19 @@
 """Side-by-side comparison of two run folders (e.g. the analytic model against the global solve).
 
-A run folder holds stats.json and errors.fits (core.pipeline.write_run). The comparison takes the
+A run folder holds stats.json and errors.fits (core.runfolder). The comparison takes the
 per-parameter median, standard deviation and max |.| of both stats.json documents, the E%(kappa) rows, and
 the per-source errors of the most affected sources (largest |error| in any parameter in either run), matched
 by source_id. Errors in uas and uas/yr.
 """
 
-import json
 from pathlib import Path
 
 import numpy as np
-from astropy.table import Table
 
-from core.stats import PARAMETERS
+from core.runfolder import load_run
+from core.vocabulary import PARAMETERS
 
 SUMMARY_KEYS = ("median", "std", "max_abs")
-
-
-def load_run(run_dir):
-    """(stats.json document, errors.fits table) of a run folder; ValueError naming the folder if unreadable."""
-    run_dir = Path(run_dir)
-    try:
-        stats = json.loads((run_dir / "stats.json").read_text())
-        errors = Table.read(run_dir / "errors.fits")
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{run_dir} is not a readable run folder (stats.json and errors.fits): {exc}") from None
-    return stats, errors
 
 
 def _label(stats, run_dir):

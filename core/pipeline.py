@@ -7,16 +7,11 @@ The stages are plain functions over a `Setup` (what `prepare` derives from a Run
 Run folder: stats.json (docs/statistics.md), errors.fits (one row per source), maps/<parameter>.fits.
 """
 
-import json
-import platform
 import time
 from dataclasses import dataclass, fields, replace
-from importlib.metadata import PackageNotFoundError, version
-from pathlib import Path
 
 import healpy as hp
 import numpy as np
-from astropy.table import Table
 
 from core import constants as const
 from core.config import KNOT_SECONDS_RANGE, RunConfig
@@ -26,17 +21,14 @@ from core.grem import RelativityModel
 from core.observations import SourceParameters
 from core.observer import GaiaLikeObserver
 from core.scanning import ScanningLaw, wrap_pi
-from core.skymap import median_maps, write_maps
 from core.solver import (AttitudeSplines, BlockPreconditioner, Frame, LinearSystem, deflation_space, solve_pcg,
                          solve_simple_iteration)
-from core.stats import PARAMETERS, error_statistics, parallax_zero_point_decision
 from core.synthesis import ModelSet, state_grid, synthesise
 from core.transits import find_transits
+from core.runfolder import write_run
 from core.truth import observing_period, truth_catalogue
 from core.vocabulary import STAGES  # noqa: F401  (re-exported: the stages run_pipeline reports)
 
-# Version of the run-folder layout and of stats.json's keys; readers check it (shipped runs must match).
-SCHEMA_VERSION = 2
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
 ITERATIVE_START_SIGMA_UAS = 1000.0
 ITERATIVE_MAX_OUTER = 10
@@ -296,68 +288,6 @@ def run_iterative(setup: Setup, obs: Observations, system, splines, frame, progr
     solution.converged = bool(history[-1]["max_update_uas"] < setup.config.tolerance_uas)
     solution.criterion_value = history[-1]["max_update_uas"]
     return delta, solution
-
-
-def _versions():
-    import healpy
-    import jplephem
-    import scipy
-
-    try:
-        gaiarel = version("gaiarel")
-    except PackageNotFoundError:  # pragma: no cover - running from a source tree
-        gaiarel = "source"
-    return {"gaiarel": gaiarel, "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "healpy": healpy.__version__, "jplephem": jplephem.__version__,
-            "ephemeris": default_ephemeris().name}
-
-
-def write_errors_table(path, catalog, errors_uas, n_obs):
-    """errors.fits: one row per source (source_id, ra_deg, dec_deg, parallax_mas, n_obs, d_<parameter>)."""
-    table = Table({
-        "source_id": catalog.source_id, "ra_deg": np.degrees(catalog.ra_rad), "dec_deg": np.degrees(catalog.dec_rad),
-        "parallax_mas": catalog.parallax_mas, "n_obs": n_obs.astype(np.int32),
-        **{f"d_{name}": errors_uas[:, i] for i, name in enumerate(PARAMETERS)},
-    })
-    table.write(path, format="fits", overwrite=True)
-
-
-def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=True, keep_parallax_zero_point=False,
-              extra=None):
-    """Statistics, maps and the run folder from per-source errors (N, 5) in uas, uas/yr; returns stats.json.
-
-    The frame rotation (orientation + spin) is fitted over the solvable sources and removed when
-    `remove_frame`; the global parallax zero-point is removed where core.stats' rule allows it (enough sources
-    over the whole sky) unless `keep_parallax_zero_point`, and stats.json says which and why. `extra` holds
-    the run's own keys (config, n_observations, convergence, timings_s, ...), merged into the document.
-    """
-    started = time.perf_counter()
-    run_dir = Path(run_dir)
-    ra, dec = catalog.ra_rad[solvable], catalog.dec_rad[solvable]
-    if remove_frame:
-        eps, omega, frame_free = Frame(ra, dec).remove(errors_uas[solvable])
-    else:
-        eps, omega, frame_free = np.zeros(3), np.zeros(3), errors_uas[solvable]
-    zero_point = parallax_zero_point_decision(ra, dec, keep=keep_parallax_zero_point)
-    removed = zero_point["parallax_zero_point_removed"]
-    stats = error_statistics(frame_free, remove_parallax_zero_point=removed)
-    cleaned = frame_free.copy()
-    if removed:
-        cleaned[:, 2] -= stats["parallax_zero_point_uas"]
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_maps(run_dir / "maps", median_maps(ra, dec, cleaned))
-    per_source = np.full_like(errors_uas, np.nan)
-    per_source[solvable] = cleaned
-    write_errors_table(run_dir / "errors.fits", catalog, per_source, n_obs)
-    document = {"schema_version": SCHEMA_VERSION, "n_sources": int(np.count_nonzero(solvable)), **stats, **zero_point,
-                "frame": {"orientation_uas": eps.tolist(), "spin_uas_yr": omega.tolist()},
-                **(extra or {}), "versions": _versions()}
-    timings = document.get("timings_s")
-    if timings is not None:  # the statistics stage is this function; "total" is the caller's wall time so far
-        timings["statistics"] = round(time.perf_counter() - started, 3)
-        timings["total"] = round(timings.get("total", 0.0) + timings["statistics"], 3)
-    (run_dir / "stats.json").write_text(json.dumps(document, indent=1))
-    return document
 
 
 class StageClock:

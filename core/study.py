@@ -17,7 +17,8 @@ import numpy as np
 from core.config import StudyConfig
 from core.ephemeris import default_ephemeris
 from core.grem import RelativityModel
-from core.pipeline import StageClock, generating_model, no_progress, prepare, refit_linear, write_run
+from core.pipeline import StageClock, generating_model, no_progress, prepare, refit_linear
+from core.runfolder import write_run
 from core.synthesis import ModelSet
 
 def study_models(config: StudyConfig, eph):

@@ -342,7 +342,9 @@ class ResultsPage(param.Parameterized):
         self.table.object = plots.e_percent_table(stats)
         self.histograms.objects = [pn.pane.HoloViews(plots.histogram_plot(stats["histograms"][name], name))
                                    for name in PARAMETERS if name in (stats.get("histograms") or {})]
-        await asyncio.gather(self.show_map(), self.show_comparison(stats))
+        # one after the other: concurrent updates of large plots interleave their websocket fragments
+        await self.show_map()
+        await self.show_comparison(stats)
 
     @param.depends("parameter", watch=True)
     async def show_map(self):
@@ -398,8 +400,10 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
     tabs = pn.Tabs(("Track", track.panel()), ("Encounter", encounter.panel()), ("Runs", runs.panel()),
                    ("Results", results.panel()), dynamic=False, css_classes=_css("tabs"))
 
-    async def start():
-        await asyncio.gather(track.refresh(), encounter.refresh(), run_list.poll())
+    async def start():  # in turn, so that no two large document patches are in flight at once
+        await track.refresh()
+        await encounter.refresh()
+        await run_list.poll()
         pn.state.add_periodic_callback(run_list.poll, period=RUNS_POLL_MS)
 
     pn.state.onload(start)

@@ -1,6 +1,31 @@
 """Mount the dashboard in the FastAPI app: the Panel pages at /, Bokeh and Panel assets served locally."""
 
+import asyncio
+import functools
+
 from fastapi import FastAPI
+
+
+def serialise_websocket_messages() -> None:
+    """Send each Bokeh protocol message whole: bokeh-fastapi's WSHandler.send_message writes a message as several
+    websocket frames (header, metadata, content, buffers) with an await between each and no lock, so two
+    document patches sent at once (a periodic poll while a sky map is sent) interleave their frames and the
+    browser drops the connection ("Expected binary fragment but received text fragment"). Bokeh's own
+    Tornado handler holds a write lock for this; this gives bokeh-fastapi's handler one per connection."""
+    from bokeh_fastapi.handler import WSHandler
+
+    original = WSHandler.send_message
+    if getattr(original, "serialised", False):
+        return
+
+    @functools.wraps(original)
+    async def send_message(self, message):
+        lock = self.__dict__.setdefault("_gaiarel_write_lock", asyncio.Lock())
+        async with lock:
+            return await original(self, message)
+
+    send_message.serialised = True
+    WSHandler.send_message = send_message
 
 
 def mount_dashboard(app: FastAPI) -> None:
@@ -12,6 +37,7 @@ def mount_dashboard(app: FastAPI) -> None:
     from app.dashboard.collect import ApiClient
     from app.dashboard.pages import dashboard
 
+    serialise_websocket_messages()
     client = ApiClient(app)
     token_required = app.state.settings.api_token is not None
     before = set(map(id, app.router.routes))

@@ -21,7 +21,9 @@ from pydantic import ValidationError
 
 from app.services.errors import Conflict, InvalidInput, NotFound, QueueFull
 from app.settings import Settings
+from core import runfolder
 from core.config import validate_run_config
+from core.skymap import read_map
 
 log = logging.getLogger(__name__)
 
@@ -65,12 +67,12 @@ def precomputed_entries(folder: Path) -> dict[str, ReadOnlyEntry]:
     for child in sorted(folder.iterdir()) if folder.is_dir() else ():
         if not is_valid_run_id(child.name):
             continue
-        if (child / "stats.json").is_file():
-            stats = _read_json(child / "stats.json")
+        if runfolder.stats_path(child).is_file():
+            stats = _read_json(runfolder.stats_path(child))
             if stats is not None:
                 config = stats.get("config")
                 entries[child.name] = ReadOnlyEntry(config if isinstance(config, dict) else {},
-                                                    _stamp(child / "stats.json"))
+                                                    _stamp(runfolder.stats_path(child)))
         elif (child / "study.json").is_file():
             study = _read_json(child / "study.json")
             if study is None:
@@ -78,7 +80,7 @@ def precomputed_entries(folder: Path) -> dict[str, ReadOnlyEntry]:
             entries[child.name] = ReadOnlyEntry(study.get("config") or {}, _stamp(child / "study.json"), "study")
             for row in study.get("rows") or ():
                 label = row.get("run") if isinstance(row, dict) else None
-                stats = child / str(label) / "stats.json"
+                stats = runfolder.stats_path(child / str(label))
                 if not (isinstance(label, str) and LABEL_RE.fullmatch(label) and stats.is_file()):
                     continue
                 run_stats = _read_json(stats)
@@ -151,11 +153,11 @@ class RunService:
 
     def stats(self, run_id: str) -> dict:
         """The stats.json document of a done run."""
-        return json.loads(self._artefact(run_id, "stats.json").read_text())
+        return json.loads(self._artefact(run_id, runfolder.stats_path).read_text())
 
     def errors(self, run_id: str, offset: int, limit: int) -> ErrorTable:
         """Rows of errors.fits as JSON columns (non-finite values as null)."""
-        path = self._artefact(run_id, "errors.fits")
+        path = self._artefact(run_id, runfolder.errors_path)
         with fits.open(path, memmap=True) as hdul:
             table = hdul[1].data
             count = 0 if table is None else len(table)
@@ -169,11 +171,11 @@ class RunService:
 
     def map_file(self, run_id: str, parameter: str) -> Path:
         """Path of a done run's HEALPix map of one parameter."""
-        return self._artefact(run_id, f"maps/{parameter}.fits")
+        return self._artefact(run_id, lambda folder: runfolder.map_path(folder, parameter))
 
     def map_json(self, run_id: str, parameter: str) -> SkyMap:
         """A done run's HEALPix map of one parameter, RING ordered, empty pixels as null."""
-        values = healpy.read_map(self.map_file(run_id, parameter), nest=False, dtype=np.float64)
+        values = read_map(self.map_file(run_id, parameter))
         empty = ~np.isfinite(values) | (values == healpy.UNSEEN)
         return SkyMap(
             parameter=parameter, nside=healpy.npix2nside(values.size), ordering="RING",
@@ -186,13 +188,14 @@ class RunService:
             raise NotFound(f"no run {run_id!r}")
         return record
 
-    def _artefact(self, run_id: str, name: str) -> Path:
+    def _artefact(self, run_id: str, locate) -> Path:
+        """The file `locate(run folder)` (a core.runfolder path function) of a done run."""
         record = self._record(run_id)
         if record.status != "done":
             raise Conflict(f"run {run_id} is {record.status}, not done")
-        path = job_folder(self.settings, record) / name
+        path = locate(job_folder(self.settings, record))
         if not path.is_file():
-            raise NotFound(f"run {run_id} has no {name}")
+            raise NotFound(f"run {run_id} has no {path.relative_to(job_folder(self.settings, record))}")
         return path
 
 

@@ -11,7 +11,7 @@ from astropy.table import Table
 from app.cli import main
 from app.precompute import ANALYTIC_NAME, ERROR_COLUMNS, FICTITIOUS_DEFLECTOR, STUDY_NAME
 from app.services.runs import precomputed_entries
-from core.pipeline import SCHEMA_VERSION
+from core.runfolder import SCHEMA_VERSION
 from core.stats import PARAMETERS
 
 TOP = 300

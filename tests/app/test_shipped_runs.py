@@ -12,7 +12,7 @@ from app.precompute import SIZE_BUDGET_BYTES
 from app.services.runs import job_folder, precomputed_entries
 from app.settings import PACKAGED_STATIC_RUNS_DIR, Settings
 from app.jobs.store import RunRecord
-from core.pipeline import SCHEMA_VERSION
+from core.runfolder import SCHEMA_VERSION
 from core.stats import PARAMETERS
 
 ENTRIES = precomputed_entries(PACKAGED_STATIC_RUNS_DIR)

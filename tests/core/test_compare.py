@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from core.catalog import uniform_catalog
-from core.compare import compare_runs, format_comparison, load_run
-from core.pipeline import write_run
+from core.compare import compare_runs, format_comparison
+from core.runfolder import load_run
+from core.runfolder import write_run
 from core.stats import PARAMETERS
 
 

@@ -24,7 +24,10 @@ PLOT_DATA_JS = """() => {
 # Number of HEALPix pixel patches in the sky map whose title names the run (0 until it is drawn).
 MAP_PATCHES_JS = """(run) => {
   for (const doc of Bokeh.documents) for (const model of doc.all_models) {
-    if (model.type !== "Figure" || !model.title || !model.title.text.startsWith(run + ":")) continue;
+    if (model.type !== "Figure") continue;
+    let title = "";
+    try { title = (model.title && model.title.text) || ""; } catch (error) { continue; }  // title not set yet
+    if (!title.startsWith(run + ":")) continue;
     const pixels = model.renderers.find((r) => r.name === "pixels");
     if (pixels) return pixels.data_source.data.xs.length;
   }
@@ -98,8 +101,10 @@ def test_a_precomputed_run_maps(page, server):
     page.get_by_text("Solver vs analytic:").filter(has_text=ANALYTIC_RUN).wait_for(timeout=LOAD_TIMEOUT_MS)
     page.locator(".gaiarel-results-parameter select").select_option("parallax_uas")
     page.wait_for_function(
-        """() => Bokeh.documents.some((doc) => [...doc.all_models].some(
-             (m) => m.type === "Figure" && m.title && m.title.text === "%s: median parallax_uas"))""" % JUPITER_RUN,
+        """() => Bokeh.documents.some((doc) => [...doc.all_models].some((m) => {
+             try { return m.type === "Figure" && m.title && m.title.text === "%s: median parallax_uas"; }
+             catch (error) { return false; }  // a figure whose title is not set yet
+           }))""" % JUPITER_RUN,
         timeout=REDRAW_TIMEOUT_MS)
     page.screenshot(path=SCREENSHOTS / "dashboard-results-jupiter.png", full_page=True)
 
