@@ -110,10 +110,14 @@ def test_solve_bad_options_exit_2(args, option):
     (["--sources", "6000000"], "--sources: Input should be less than or equal to 5000000 (limit max_sources)"),
 ])
 def test_solve_refusals_exit_2_in_process(tmp_path, capsys, args, words):
+    assert_refused(capsys, ["solve", *args], tmp_path / "run", words)
+
+
+def assert_refused(capsys, argv, out, words):
+    """main(argv + --out out) exits 2 with one stderr line holding `words`, and writes nothing."""
     from core.cli import main
 
-    out = tmp_path / "run"
-    assert main(["solve", *args, "--out", str(out)]) == 2
+    assert main([*argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and words in err, err
     assert not out.exists()
@@ -138,14 +142,8 @@ def test_solve_that_stops_at_the_iteration_cap_says_so(tmp_path, capsys):
     (["--combination", "sun"], "each combination leaves at least two effects out"),
 ])
 def test_study_refusals_exit_2_in_process(tmp_path, capsys, args, words):
-    from core.cli import main
-
-    out = tmp_path / "study"
-    assert main(["study", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00", *args,
-                 "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and words in err, err
-    assert not out.exists()
+    assert_refused(capsys, ["study", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00", *args],
+                   tmp_path / "study", words)
 
 
 def test_study_prints_its_table(tmp_path, capsys):
