@@ -147,6 +147,21 @@ def _extra_deflectors(specs):
         raise ValueError(f"--extra-deflector: {exc}") from None
 
 
+def _user_bodies(specs, option="--body"):
+    """The user bodies of repeated SPEC options; a kernel is opened here, so a missing body fails before the run."""
+    from core.experiment.config import SpkBody, parse_user_body
+    from core.physics.ephemeris import default_ephemeris
+
+    try:
+        bodies = [parse_user_body(s) for s in specs]
+        for body in bodies:
+            if isinstance(body, SpkBody):
+                body.deflector(default_ephemeris())
+    except ValueError as exc:
+        raise ValueError(f"{option}: {exc}") from None
+    return bodies
+
+
 def _print_json(doc):
     json.dump(doc, sys.stdout)
     sys.stdout.write("\n")
@@ -243,7 +258,10 @@ def _run_encounter(args):
 # --- solve, study, analytic, compare -----------------------------------------------------------------------
 
 # Options every run command adds by hand: they are not fields of the run's config.
-RUN_EXCLUDE = ("extra_deflectors",)
+RUN_EXCLUDE = ("extra_deflectors", "bodies")
+BODY_HELP = ("a user body, name=..,gm_km3_s2=..,a_au=..[,e=..,i_deg=..,node_deg=..,peri_deg=..,mean_anomaly_deg=..,"
+             "epoch_jd=..,radius_km=..] (heliocentric elements, ecliptic J2000) or name=..,gm_km3_s2=..,spk_path=..,"
+             "spk_target=NAIF; in the generating model only")
 
 
 def _add_run_io(p, default_out, json_help):
@@ -268,6 +286,8 @@ def _add_cluster_options(p):
 def _add_extra_deflector(p, repeatable, help_text):
     p.add_argument("--extra-deflector", action="append" if repeatable else "store",
                    default=[] if repeatable else None, metavar="SPEC", help=help_text)
+    p.add_argument("--body", action="append" if repeatable else "store", default=[] if repeatable else None,
+                   metavar="SPEC", help=BODY_HELP + (" (repeatable)" if repeatable else ""))
 
 
 def _report_run(args, doc):
@@ -288,7 +308,8 @@ def _run_solve(args):
     from core.experiment.config import RunConfig
     from core.experiment.pipeline import run_pipeline
 
-    fields = {**model_fields(args, RunConfig), "extra_deflectors": _extra_deflectors(args.extra_deflector)}
+    fields = {**model_fields(args, RunConfig), "extra_deflectors": _extra_deflectors(args.extra_deflector),
+              "bodies": _user_bodies(args.body)}
     config = _validated_run(RunConfig, fields, args.max_sources)
     with cluster_client(_scheduler(args), args.workers) as cluster:
         _report_run(args, run_pipeline(config, args.out, progress=progress_bar(), cluster=cluster))
@@ -299,7 +320,7 @@ def _run_study(args):
     from core.experiment.study import run_study
 
     fields = {**model_fields(args, StudyConfig, exclude=("combinations",)),
-              "extra_deflectors": _extra_deflectors(args.extra_deflector)}
+              "extra_deflectors": _extra_deflectors(args.extra_deflector), "bodies": _user_bodies(args.body)}
     if args.combinations:
         fields["combinations"] = [[e.strip() for e in c.split("+") if e.strip()] for c in args.combinations]
     config = _validated_run(StudyConfig, fields, args.max_sources)
@@ -324,11 +345,13 @@ def _run_analytic(args):
     from core.experiment.analytic import run_analytic
     from core.experiment.config import AnalyticConfig
 
-    if args.missing is not None and args.extra_deflector:
-        raise ValueError("--missing: give either --missing BODY or --extra-deflector SPEC, not both")
+    if sum(given is not None for given in (args.missing, args.extra_deflector, args.body)) > 1:
+        raise ValueError("--missing: give one of --missing BODY, --extra-deflector SPEC or --body SPEC")
     fields = model_fields(args, AnalyticConfig, exclude=("missing",))
     if args.extra_deflector:
         fields.update(extra_deflectors=_extra_deflectors([args.extra_deflector]), missing=[])
+    elif args.body:
+        fields.update(bodies=_user_bodies([args.body]), missing=[])
     elif args.missing is not None:
         fields["missing"] = [args.missing]
     config = _validated_run(AnalyticConfig, fields, args.max_sources)
@@ -355,13 +378,10 @@ def _run_compare(args):
 # --- select, cross-section --------------------------------------------------------------------------------
 
 def _run_select(args):
-    from core.experiment.selection import SelectionConfig, UserBody, run_selection
+    from core.experiment.selection import SelectionConfig, run_selection
 
-    try:
-        bodies = [UserBody.from_spec(spec) for spec in args.body]
-    except (ValueError, ValidationError) as exc:
-        raise ValueError(f"--body: {exc}") from None
-    config = _validated(SelectionConfig, {**model_fields(args, SelectionConfig, exclude=("bodies",)), "bodies": bodies})
+    fields = {**model_fields(args, SelectionConfig, exclude=("bodies",)), "bodies": _user_bodies(args.body)}
+    config = _validated(SelectionConfig, fields)
     doc = run_selection(config, progress=progress_bar())
     if args.json:
         return _print_json(doc)
@@ -382,14 +402,10 @@ def _run_select(args):
 
 def _run_cross_section(args):
     from core.experiment.cross_section import CrossSectionConfig, run_cross_section
-    from core.experiment.selection import UserBody
 
     fields = model_fields(args, CrossSectionConfig, exclude=("user_body",))
     if args.user_body:
-        try:
-            fields["user_body"] = UserBody.from_spec(args.user_body)
-        except (ValueError, ValidationError) as exc:
-            raise ValueError(f"--user-body: {exc}") from None
+        fields["user_body"] = _user_bodies([args.user_body], "--user-body")[0]
     doc = run_cross_section(_validated(CrossSectionConfig, fields))
     if args.json:
         return _print_json(doc)

@@ -5,7 +5,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 from app.jobs.store import STATUSES
-from core.experiment.config import CATALOG_NAMES, AnalyticConfig, RunConfig, StudyConfig
+from core.experiment.config import CATALOG_NAMES, AnalyticConfig, KeplerianBody, RunConfig, StudyConfig
 from core.vocabulary import PARAMETERS
 
 RunStatus = Literal[STATUSES]
@@ -41,10 +41,16 @@ NAME_DESCRIPTION = ("a readable name; default: from the missing effects, extra d
                     "e.g. 'no jupiter, 1e5 src'")
 
 
+# Over HTTP user bodies are given by GM and elements: an SPK kernel would be a path on the server.
+SERVED_BODIES_DESCRIPTION = "user bodies by GM and heliocentric osculating elements, in the generating model only"
+
+
 class RunCreate(RunConfig):
-    """A run to submit: the fields of `gaiarel solve`, and a name; the catalogue must be a built-in name."""
+    """A run to submit: the fields of `gaiarel solve`, and a name; the catalogue must be a built-in name and user
+    bodies are given by their elements."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+    bodies: list[KeplerianBody] = Field(default_factory=list, description=SERVED_BODIES_DESCRIPTION)
     name: JobName = Field(None, description=NAME_DESCRIPTION)
 
 
@@ -52,6 +58,7 @@ class AnalyticCreate(AnalyticConfig):
     """An analytic-model run to submit: the fields of `gaiarel analytic`, and a name; a built-in catalogue."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+    bodies: list[KeplerianBody] = Field(default_factory=list, max_length=1, description=SERVED_BODIES_DESCRIPTION)
     name: JobName = Field(None, description=NAME_DESCRIPTION)
 
 
@@ -121,9 +128,11 @@ RunDeletion = StudyDeletion = JobDeletion
 # --- studies ---------------------------------------------------------------------------------------------
 
 class StudyCreate(StudyConfig):
-    """A study to submit: the fields of `gaiarel study`, and a name; the catalogue must be a built-in name."""
+    """A study to submit: the fields of `gaiarel study`, and a name; the catalogue must be a built-in name and user
+    bodies are given by their elements (each adds a row)."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+    bodies: list[KeplerianBody] = Field(default_factory=list, description=SERVED_BODIES_DESCRIPTION)
     name: JobName = Field(None, description=NAME_DESCRIPTION)
 
 
@@ -135,6 +144,7 @@ class StudyRow(BaseModel):
     label: str
     missing: list[str]
     extra_deflectors: list[dict[str, Any]]
+    bodies: list[dict[str, Any]] = Field([], description="the user body of this row (GM and elements or SPK)")
     E_percent: list[float | None]
     max_abs_error: float | None
     parallax_zero_point_uas: float | None

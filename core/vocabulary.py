@@ -9,9 +9,16 @@ DEFAULT_BODIES = (
 
 # The minor bodies shipped as deflectors (core/physics/data/minor_bodies.json holds exactly these, in this order).
 MINOR_BODY_NAMES = ("ceres", "pallas", "hygiea")
+# The nearby stars shipped as static microlenses (core/physics/data/star_lenses.json holds exactly these).
+STAR_LENS_NAMES = ("alpha-cen",)
+# Bodies outside the FULL model that a run can add to its generating model by naming them as missing.
+ADDABLE_BODIES = MINOR_BODY_NAMES + STAR_LENS_NAMES
 
 # Effects that can be left out of the fitting (truncated) model: the ten monopoles, then the switches.
 EFFECTS = DEFAULT_BODIES + ("quadrupoles", "relativistic-aberration")
+# What a run can leave out of its fitting model: the effects of FULL and the addable bodies (present in the
+# generating model only).
+TRUNCATABLE = EFFECTS + ADDABLE_BODIES
 # Built-in catalogues (a file path is accepted too).
 CATALOG_NAMES = ("gaia-bright", "uniform")
 # Error columns in uas and uas/yr, in this order everywhere (stats.json, errors.fits, maps).

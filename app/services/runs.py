@@ -206,7 +206,7 @@ def default_name(record: RunRecord) -> str:
     number of truncations) and the number of sources, e.g. 'no jupiter, 1e5 src'."""
     config = record.config
     extras = [f"+{e['mass_mjup']:g} MJup at {math.hypot(e['x_au'], e['y_au'], e['z_au']):g} au"
-              for e in config.get("extra_deflectors") or ()]
+              for e in config.get("extra_deflectors") or ()] + [f"+{b['name']}" for b in config.get("bodies") or ()]
     missing = config.get("missing") or []
     if record.kind == "study":
         what = f"study of {len(config.get('only') or ()) + len(config.get('combinations') or ()) + len(extras)} " \

@@ -36,7 +36,6 @@ from core.physics.grem import (
     RelativityModel,
     coordinate_direction,
     normal_triad,
-    solar_system_deflector,
     tangent_vectors,
 )
 from core.physics.grem.source import time_since_epoch_yr
@@ -47,8 +46,7 @@ from core.solver import CONDITION_LIMIT
 from core.survey.observations import occulted_transits
 from core.survey.transits import find_transits
 from core.survey.truth import survey
-from core.physics.minor_bodies import shipped_minor_bodies
-from core.vocabulary import CHUNK_ROWS, DEFAULT_BODIES, MINOR_BODY_NAMES
+from core.vocabulary import CHUNK_ROWS
 
 # The parameters the infinite limit fits (indices into PARAMETERS): all but the parallax.
 FITTED_WITHOUT_PARALLAX = (0, 1, 3, 4)
@@ -57,20 +55,6 @@ FITTED_WITHOUT_PARALLAX = (0, 1, 3, 4)
 def single_deflector_model(deflector, retarded_time=True, quadrupole=False):
     """GREM with `deflector` alone: its monopole, plus its J2 quadrupole if `quadrupole` (the documented model has none)."""
     return RelativityModel(deflectors=(deflector,), quadrupoles=quadrupole, retarded_time=retarded_time)
-
-
-def named_deflector(eph, body=None, extra=None):
-    """The Deflector of an ephemeris body or a shipped minor body (core.physics.minor_bodies) by name, or of an
-    ExtraDeflector (named 'extra-1' as in the solve)."""
-    if (body is None) == (extra is None):
-        raise ValueError("give exactly one of a body name or an extra deflector")
-    if body in MINOR_BODY_NAMES:
-        return shipped_minor_bodies()[body].deflector(eph)
-    if body is not None:
-        if body not in DEFAULT_BODIES:
-            raise ValueError(f"unknown body {body!r}; valid: {', '.join(DEFAULT_BODIES + MINOR_BODY_NAMES)}")
-        return solar_system_deflector(eph, body)
-    return extra.added_to(RelativityModel(), "extra-1").deflectors[0]
 
 
 def random_scan_angles(n, seed=0):
@@ -273,31 +257,35 @@ def run_analytic(config: AnalyticConfig, run_dir, progress=None):
     progress("catalogue", 0.0)
     setup = survey(config)
     start_jd, end_jd, catalog, truth = setup.start_jd, setup.end_jd, setup.catalog, setup.truth
-    deflector, observer = config.deflector(eph), GaiaLikeObserver(eph)
+    # A multiple star's components: the fit is linear in the signal, so their errors add.
+    deflectors, observer = config.deflectors(eph), GaiaLikeObserver(eph)
     timings["catalogue"] = time.perf_counter() - start
     tick = time.perf_counter()
     if config.infinite:
-        errors = infinite_limit_errors(truth.ra_rad, truth.dec_rad, deflector, observer, start_jd, end_jd,
-                                       nodes_per_day=config.nodes_per_day, retarded_time=config.retarded_time)
+        errors = sum(infinite_limit_errors(truth.ra_rad, truth.dec_rad, deflector, observer, start_jd, end_jd,
+                                           nodes_per_day=config.nodes_per_day, retarded_time=config.retarded_time)
+                     for deflector in deflectors)
         solution = AnalyticSolution(errors, np.ones(len(catalog), bool), np.zeros(len(catalog), np.int64))
         n_observations = 0
     else:
         progress("transits", 0.0)
         transits = find_transits(setup.law, catalog.unit_vectors(), start_jd, end_jd,
                                  progress=lambda f: progress("transits", f))
-        seen = ~occulted_transits(truth, transits, single_deflector_model(deflector), observer)
+        seen = ~occulted_transits(truth, transits, RelativityModel(deflectors=deflectors), observer)
         src, t_jd = transits.source_index[seen], transits.t_jd[seen]
         theta = transits.theta_rad[seen] if config.scan_angles == "law" else random_scan_angles(src.size, config.seed)
         timings["transits"] = time.perf_counter() - tick
         tick = time.perf_counter()
-        solution = analytic_errors(truth, src, t_jd, theta, deflector, observer, retarded_time=config.retarded_time,
-                                   progress=lambda f: progress("solve", f))
+        parts = [analytic_errors(truth, src, t_jd, theta, deflector, observer, retarded_time=config.retarded_time,
+                                 progress=lambda f, i=i: progress("solve", (i + f) / len(deflectors)))
+                 for i, deflector in enumerate(deflectors)]
+        solution = replace(parts[0], errors_uas=sum(part.errors_uas for part in parts))
         n_observations = int(src.size)
     timings["solve"] = time.perf_counter() - tick
     timings["total"] = time.perf_counter() - start
     progress("write", 0.0)
     extra = {"config": config.model_dump(mode="json"), "n_observations": n_observations, "convergence": [],
-             "deflector": {"name": deflector.name, "gm_km3_s2": deflector.gm_km3_s2},
+             "deflector": {"name": deflectors[0].body, "gm_km3_s2": sum(d.gm_km3_s2 for d in deflectors)},
              "timings_s": {k: round(v, 3) for k, v in timings.items()}}
     solvable = solution.solvable
     document = write_run(run_dir, catalog, solution.errors_uas, solvable, solution.n_obs, remove_frame=False,

@@ -13,7 +13,7 @@ iterations and span, and whether the run can be solved at all); the errors name 
 
 import math
 from datetime import datetime, timedelta
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from pydantic import (
     BaseModel,
@@ -28,9 +28,17 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from core.experiment.cost import CostLimits, cost_problems
 from core.physics import constants as const
-from core.vocabulary import CATALOG_NAMES, DEFAULT_BODIES, EFFECTS, MINOR_BODY_NAMES  # noqa: F401  (re-exported for the REST schemas)
+from core.vocabulary import (  # noqa: F401  (re-exported for the REST schemas)
+    ADDABLE_BODIES,
+    CATALOG_NAMES,
+    DEFAULT_BODIES,
+    EFFECTS,
+    MINOR_BODY_NAMES,
+    STAR_LENS_NAMES,
+    TRUNCATABLE,
+)
 
-Effect = Literal[EFFECTS]
+Effect = Literal[TRUNCATABLE]
 
 
 # Span of the JPL DE421 kernel (JD 2414864.5 .. 2471184.5), as TDB calendar dates.
@@ -139,6 +147,105 @@ class ExtraDeflector(BaseModel):
                                     tuple(c * const.AU_KM for c in (self.x_au, self.y_au, self.z_au)),
                                     (self.vx_kms, self.vy_kms, self.vz_kms))
 
+# User bodies given by GM and osculating elements, or by an SPK kernel (core.physics.minor_bodies).
+USER_GM_RANGE = (1e-12, 1.4e11)  # km^3/s^2
+A_AU_RANGE = (0.1, 1e3)
+EPOCH_JD_RANGE = (2.0e6, 2.8e6)  # about 800 BC .. AD 2950
+BODY_NAME_PATTERN = r"^[a-z0-9][a-z0-9-]*$"
+
+
+class BodyMass(BaseModel):
+    """Name, GM and radius of a user body."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    name: str = Field(min_length=1, max_length=40, pattern=BODY_NAME_PATTERN, description="lower-case name")
+    gm_km3_s2: float = Field(ge=USER_GM_RANGE[0], le=USER_GM_RANGE[1], description=f"GM, km^3/s^2, "
+                             f"{USER_GM_RANGE[0]:g}..{USER_GM_RANGE[1]:g} (up to the Sun's)")
+    radius_km: float = Field(0.0, ge=0, le=1e6, description="radius, km (sources behind its disc are occulted)")
+
+    @model_validator(mode="after")
+    def _not_a_named_body(self):
+        if self.name in TRUNCATABLE or self.name.startswith("extra-"):
+            raise_field_errors(type(self).__name__, [("name", f"{self.name!r} is taken by a built-in body, effect "
+                                                              "or extra deflector; choose another")], self)
+        return self
+
+
+def parse_user_body(spec: str) -> "KeplerianBody | SpkBody":
+    """Parse the CLI form 'name=tiny,gm_km3_s2=1e-6,a_au=2.5' (KeplerianBody) or
+    'name=vesta,gm_km3_s2=17.29,spk_path=vesta.bsp,spk_target=2000004' (SpkBody); ValueError naming the
+    problem."""
+    fields = {**KeplerianBody.model_fields, **SpkBody.model_fields}
+    values = {}
+    for item in str(spec).split(","):
+        key, sep, text = (part.strip() for part in item.partition("="))
+        if not sep or key not in fields:
+            raise ValueError(f"body: {item.strip()!r} is not KEY=VALUE with KEY one of {', '.join(fields)}")
+        values[key] = text if key in ("name", "spk_path") else _number(key, text)
+    model = SpkBody if "spk_path" in values or "spk_target" in values else KeplerianBody
+    if "spk_target" in values:
+        if not float(values["spk_target"]).is_integer():
+            raise ValueError(f"body: spk_target must be an integer NAIF code, got {values['spk_target']}")
+        values["spk_target"] = int(values["spk_target"])
+    try:
+        return model(**values)
+    except ValidationError as exc:
+        raise ValueError(f"body: {describe_errors(exc)}") from None
+
+
+def _number(key, text):
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"body: {key} must be a number, got {text!r}") from None
+
+
+class KeplerianBody(BodyMass):
+    """A user body on a two-body orbit about the Sun: heliocentric osculating elements, ecliptic and equinox
+    J2000 (core.physics.minor_bodies)."""
+
+    epoch_jd: float = Field(2451545.0, ge=EPOCH_JD_RANGE[0], le=EPOCH_JD_RANGE[1],
+                            description="epoch of the elements, TDB JD")
+    a_au: float = Field(ge=A_AU_RANGE[0], le=A_AU_RANGE[1], description=f"semi-major axis, "
+                        f"{A_AU_RANGE[0]:g}..{A_AU_RANGE[1]:g} au")
+    e: float = Field(0.0, ge=0, le=0.99, description="eccentricity (elliptic)")
+    i_deg: float = Field(0.0, ge=0, le=180, description="inclination, deg")
+    node_deg: float = Field(0.0, ge=-360, le=360, description="longitude of the ascending node, deg")
+    peri_deg: float = Field(0.0, ge=-360, le=360, description="argument of perihelion, deg")
+    mean_anomaly_deg: float = Field(0.0, ge=-360, le=360, description="mean anomaly at the epoch, deg")
+
+    def minor_body(self):
+        """The core.physics.minor_bodies.MinorBody of these elements."""
+        from core.physics.minor_bodies import MinorBody, elements_from
+
+        values = self.model_dump(exclude={"name", "gm_km3_s2", "radius_km"})
+        return MinorBody(self.name, self.gm_km3_s2, self.radius_km, elements_from(values), {"given": "by the user"})
+
+    def deflector(self, eph):
+        """Its Deflector: the ephemeris Sun plus the two-body heliocentric state."""
+        return self.minor_body().deflector(eph)
+
+
+class SpkBody(BodyMass):
+    """A user body whose BCRS state comes from an SPK kernel (types 2, 3 or 9, read with jplephem), chained to
+    the barycentre through the run's ephemeris where the kernel stops (usually at the Sun)."""
+
+    spk_path: str = Field(min_length=1, description="path of the SPK kernel (.bsp)")
+    spk_target: int = Field(ge=1, description="NAIF code of the body in the kernel (e.g. 2000004 for Vesta)")
+
+    def deflector(self, eph):
+        """Its Deflector; ValueError naming spk_path when the kernel is missing, unreadable or lacks the body."""
+        from core.physics.minor_bodies import spk_deflector
+
+        try:
+            return spk_deflector(self.name, self.gm_km3_s2, self.radius_km, self.spk_path, self.spk_target, eph)
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"spk_path: {exc}") from None
+
+
+UserBody = KeplerianBody | SpkBody
+
 
 class ObservingPeriod(BaseModel):
     """Start and end of the observations, ISO TDB calendar dates inside the DE421 span, end after start."""
@@ -196,9 +303,12 @@ class RunConfig(ScanningLawConstants, ObservingPeriod):
     catalog: str = Field("gaia-bright", min_length=1, description="'gaia-bright', 'uniform' or a file path")
     missing: list[Effect] = Field(
         default_factory=lambda: ["jupiter"],
-        description="effects left out of the fitting model; [] (or 'none') means identical models",
+        description="effects left out of the fitting model; [] (or 'none') means identical models; a shipped "
+        f"minor body or star lens ({', '.join(ADDABLE_BODIES)}) named here is added to the generating model",
     )
     extra_deflectors: list[ExtraDeflector] = Field(default_factory=list)
+    bodies: list[UserBody] = Field(default_factory=list, description="user bodies (GM and osculating elements, "
+                                   "or an SPK kernel), present in the generating model only")
     mode: Literal["linear", "iterative"] = Field("linear", description="linear: one refit of the differences; "
                                                  "iterative: Gauss-Newton iterations of the fitting model")
     solver: Literal["pcg", "si"] = Field("pcg", description="deflated preconditioned conjugate gradients or "
@@ -236,6 +346,15 @@ class RunConfig(ScanningLawConstants, ObservingPeriod):
     @classmethod
     def _unique_missing(cls, value: list[str]) -> list[str]:
         return unique_effects(value)
+
+    @model_validator(mode="after")
+    def _distinct_bodies(self):
+        names = [body.name for body in self.bodies]
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise_field_errors(type(self).__name__, [("bodies", f"each user body needs its own name; repeated: "
+                                                                f"{', '.join(repeated)}")], self)
+        return self
 
     @model_validator(mode="after")
     def _within_limits(self, info: ValidationInfo):
@@ -276,6 +395,11 @@ class StudyConfig(RunConfig):
             if len(combination) < 2:
                 raise ValueError(f"each combination leaves at least two effects out, got {combination}")
             unique_effects(combination)
+            added = [name for name in combination if name in ADDABLE_BODIES]
+            if added and len(added) < len(combination):
+                raise ValueError(f"a combination either leaves effects of FULL out or adds bodies "
+                                 f"({', '.join(ADDABLE_BODIES)}) to the generating model, not both: {combination} "
+                                 "(solve it on its own with gaiarel solve --missing)")
         return value
 
     @model_validator(mode="after")
@@ -285,22 +409,36 @@ class StudyConfig(RunConfig):
                                                             "'only' and 'combinations'; leave missing empty")], self)
         if self.mode != "linear":
             raise_field_errors(type(self).__name__, [("mode", "a study refits in linear mode only")], self)
-        if not (self.only or self.combinations or self.extra_deflectors):
+        if not (self.only or self.combinations or self.extra_deflectors or self.bodies):
             raise_field_errors(type(self).__name__, [("only", "give at least one effect to leave out (or a "
-                                                      "combination or an extra deflector)")], self)
+                                                      "combination, an extra deflector or a user body)")], self)
         return self
 
     def truncations(self):
-        """[(label, missing effects, extra deflectors of the generating model)] in table order."""
-        rows = [(effect, [effect], []) for effect in self.only]
-        rows += [("+".join(c), list(c), []) for c in self.combinations]
-        rows += [(f"extra-{i + 1}", [], [extra]) for i, extra in enumerate(self.extra_deflectors)]
+        """[Truncation] in table order: one-effect rows, combinations, extra deflectors, user bodies."""
+        rows = [Truncation(effect, [effect]) for effect in self.only]
+        rows += [Truncation("+".join(c), list(c)) for c in self.combinations]
+        rows += [Truncation(f"extra-{i + 1}", extra_deflectors=[e]) for i, e in enumerate(self.extra_deflectors)]
+        rows += [Truncation(body.name, bodies=[body]) for body in self.bodies]
         return rows
 
-    def run_config(self, missing, extra_deflectors):
-        """The RunConfig of one truncation: what a separate `gaiarel solve` of it would use."""
-        common = self.model_dump(exclude={"only", "combinations", "missing", "extra_deflectors"})
-        return RunConfig(**common, missing=list(missing), extra_deflectors=list(extra_deflectors))
+    def run_config(self, truncation: "Truncation | None" = None):
+        """The RunConfig of one truncation (what a separate `gaiarel solve` of it would use); none: the study's
+        common fields with nothing left out."""
+        truncation = truncation or Truncation("")
+        common = self.model_dump(exclude={"only", "combinations", "missing", "extra_deflectors", "bodies"})
+        return RunConfig(**common, missing=list(truncation.missing), extra_deflectors=list(truncation.extra_deflectors),
+                         bodies=list(truncation.bodies))
+
+
+class Truncation(NamedTuple):
+    """One row of a study: its label, the effects its fitting model leaves out, and the extra deflectors or user
+    bodies its generating model adds (fitted with the study's generating model)."""
+
+    label: str
+    missing: tuple = ()
+    extra_deflectors: tuple = ()
+    bodies: tuple = ()
 
 
 # The analytic model (core.experiment.analytic): the default sampling of its infinite-limit integrals (nodes
@@ -317,11 +455,14 @@ class AnalyticConfig(ScanningLawConstants, ObservingPeriod):
     model: Literal["analytic"] = "analytic"
     sources: int = Field(100_000, gt=0, description="number of sources")
     catalog: str = Field("gaia-bright", min_length=1, description="'gaia-bright', 'uniform' or a file path")
-    missing: list[Literal[DEFAULT_BODIES + MINOR_BODY_NAMES]] = Field(
+    missing: list[Literal[DEFAULT_BODIES + ADDABLE_BODIES]] = Field(
         default_factory=lambda: ["jupiter"], max_length=1,
-        description="the one body left out of the fitting model (an ephemeris body or a shipped minor body)")
+        description="the one body left out of the fitting model (an ephemeris body, a shipped minor body or a "
+        "star lens)")
     extra_deflectors: list[ExtraDeflector] = Field(default_factory=list, max_length=1,
                                                    description="or one extra body, present in truth only")
+    bodies: list[UserBody] = Field(default_factory=list, max_length=1, description="or one user body (GM and "
+                                   "elements, or an SPK kernel), present in truth only")
     scan_angles: Literal[SCAN_ANGLE_SOURCES] = Field("law", description="scan angles from the scanning law or "
                                                      "uniform random ones at the same times")
     infinite: bool = Field(False, description="the N -> infinity limit (parallax not fitted)")
@@ -334,15 +475,21 @@ class AnalyticConfig(ScanningLawConstants, ObservingPeriod):
 
     @model_validator(mode="after")
     def _one_deflector(self):
-        if len(self.missing) + len(self.extra_deflectors) != 1:
-            raise ValueError("missing: give exactly one deflector (one body, or one extra deflector with missing [])")
+        if len(self.missing) + len(self.extra_deflectors) + len(self.bodies) != 1:
+            raise ValueError("missing: give exactly one deflector (one body, or one extra deflector or user body "
+                             "with missing [])")
         return self
 
-    def deflector(self, eph):
-        """The Deflector of this run."""
-        from core.experiment.analytic import named_deflector
+    def deflectors(self, eph):
+        """The Deflectors of this run's body (one, or a multiple star's components)."""
+        from core.physics.deflectors import named_deflectors
+        from core.physics.grem import RelativityModel
 
-        return named_deflector(eph, *(self.missing or [None]), *self.extra_deflectors)
+        if self.missing:
+            return named_deflectors(eph, self.missing[0])
+        if self.bodies:
+            return (self.bodies[0].deflector(eph),)
+        return self.extra_deflectors[0].added_to(RelativityModel(), "extra-1").deflectors
 
 
 def validate_run_config(data: dict, limits: CostLimits) -> "RunConfig":

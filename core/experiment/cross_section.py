@@ -28,7 +28,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.experiment.scenarios import PRESET_NAMES, PRESETS
-from core.experiment.selection import CANDIDATE_NAMES, SelectionConfig, UserBody, candidate_deflectors
+from core.experiment.config import UserBody
+from core.experiment.selection import CANDIDATE_NAMES, SelectionConfig, candidate_deflectors
 from core.physics import constants as const
 from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import RelativityModel

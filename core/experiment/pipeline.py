@@ -16,6 +16,7 @@ import numpy as np
 from core.experiment.config import KNOT_SECONDS_RANGE, RunConfig
 from core.experiment.cost import SECONDARY_BATCH_SOURCES, automatic_knot_seconds
 from core.physics import constants as const
+from core.physics.deflectors import named_deflectors
 from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import RelativityModel
 from core.physics.observer import GaiaLikeObserver
@@ -34,7 +35,7 @@ from core.survey.scanning import ScanningLaw, wrap_pi
 from core.survey.synthesis import ModelSet, state_grid, synthesise
 from core.survey.transits import find_transits
 from core.survey.truth import survey
-from core.vocabulary import STAGES  # noqa: F401  (re-exported: the stages run_pipeline reports)
+from core.vocabulary import ADDABLE_BODIES, STAGES  # noqa: F401  (STAGES re-exported: the stages run_pipeline reports)
 
 # Iterative mode: Gaussian perturbation of the start values (uas, uas/yr) and the outer-iteration limit.
 ITERATIVE_START_SIGMA_UAS = 1000.0
@@ -48,16 +49,18 @@ def no_progress(stage, fraction):
 
 
 def generating_model(config, eph):
-    """The FULL model plus the configured extra deflectors (present in the generating model only)."""
-    model = RelativityModel.full(eph)
+    """The FULL model plus the minor bodies and star lenses named in config.missing, the extra deflectors and
+    the user bodies (all present in the generating model only)."""
+    added = [name for name in config.missing if name in ADDABLE_BODIES]
+    model = RelativityModel.full(eph).with_deflectors(*(d for name in added for d in named_deflectors(eph, name)))
     for i, extra in enumerate(config.extra_deflectors):
         model = extra.added_to(model, f"extra-{i + 1}")
-    return model
+    return model.with_deflectors(*(body.deflector(eph) for body in config.bodies))
 
 
 def fitting_model(config, eph):
-    """The FULL model less the configured missing effects."""
-    return RelativityModel.full(eph).without(*config.missing)
+    """The FULL model less the configured missing effects (the added bodies are not in it anyway)."""
+    return RelativityModel.full(eph).without(*(name for name in config.missing if name not in ADDABLE_BODIES))
 
 
 def angle_differences_uas(angles_a, angles_b):

@@ -28,71 +28,25 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from core.experiment.analytic import analytic_errors
-from core.experiment.config import RunConfig
+from core.experiment.config import KeplerianBody, RunConfig, SpkBody, UserBody  # noqa: F401  (the user bodies)
 from core.experiment.pipeline import no_progress, run_pipeline
 from core.experiment.scenarios import PRESET_NAMES, PRESETS
+from core.physics.deflectors import NAMED_BODIES, named_deflectors
 from core.physics.ephemeris import default_ephemeris
-from core.physics.grem import RelativityModel, solar_system_deflector
-from core.physics.microlensing import STAR_LENS_NAMES, shipped_star_lenses
-from core.physics.minor_bodies import MINOR_BODY_NAMES, MinorBody, elements_from, shipped_minor_bodies
+from core.physics.grem import RelativityModel
 from core.physics.observer import GaiaLikeObserver
 from core.products.runfolder import read_errors
 from core.products.stats import PARALLAX_COLUMN, e_percent, parallax_zero_point_rule, parallax_zero_point_uas
 from core.survey.catalog import load_catalog
 from core.survey.observations import occulted_transits
 from core.survey.transits import find_transits
-from core.vocabulary import DEFAULT_BODIES, PARAMETERS
+from core.vocabulary import PARAMETERS
 
-CANDIDATE_NAMES = DEFAULT_BODIES + MINOR_BODY_NAMES + STAR_LENS_NAMES
+CANDIDATE_NAMES = NAMED_BODIES
 # At most this many subsets are tried to prove that the greedy set is minimal.
 MAX_SUBSETS_TRIED = 2000
-# Static ranges of the inputs (the CLI and the API validate through these models).
-USER_GM_RANGE = (1e-12, 1.4e11)  # km^3/s^2
-A_AU_RANGE = (0.1, 1e3)
-EPOCH_JD_RANGE = (2.0e6, 2.8e6)  # about 800 BC .. AD 2950
+# Static range of the required accuracy (the CLI and the API validate through these models).
 ACCURACY_UAS_RANGE = (1e-6, 1e6)
-
-
-class UserBody(BaseModel):
-    """A user minor body: GM, radius and heliocentric osculating elements (ecliptic and equinox J2000)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    name: str = Field(min_length=1, max_length=40, pattern=r"^[a-z0-9][a-z0-9-]*$", description="lower-case name")
-    gm_km3_s2: float = Field(ge=USER_GM_RANGE[0], le=USER_GM_RANGE[1], description=f"GM, km^3/s^2, "
-                             f"{USER_GM_RANGE[0]:g}..{USER_GM_RANGE[1]:g} (up to the Sun's)")
-    radius_km: float = Field(0.0, ge=0, le=1e6, description="radius, km")
-    epoch_jd: float = Field(2451545.0, ge=EPOCH_JD_RANGE[0], le=EPOCH_JD_RANGE[1],
-                            description="epoch of the elements, TDB JD")
-    a_au: float = Field(ge=A_AU_RANGE[0], le=A_AU_RANGE[1], description=f"semi-major axis, "
-                        f"{A_AU_RANGE[0]:g}..{A_AU_RANGE[1]:g} au")
-    e: float = Field(0.0, ge=0, le=0.99, description="eccentricity (elliptic)")
-    i_deg: float = Field(0.0, ge=0, le=180, description="inclination, deg")
-    node_deg: float = Field(0.0, ge=-360, le=360, description="longitude of the ascending node, deg")
-    peri_deg: float = Field(0.0, ge=-360, le=360, description="argument of perihelion, deg")
-    mean_anomaly_deg: float = Field(0.0, ge=-360, le=360, description="mean anomaly at the epoch, deg")
-
-    def minor_body(self):
-        values = self.model_dump(exclude={"name", "gm_km3_s2", "radius_km"})
-        return MinorBody(self.name, self.gm_km3_s2, self.radius_km, elements_from(values), {"given": "by the user"})
-
-    @classmethod
-    def from_spec(cls, spec: str) -> "UserBody":
-        """Parse the CLI form 'name=tiny,gm_km3_s2=1e-6,a_au=2.5'; ValueError naming the problem."""
-        values = {}
-        for item in str(spec).split(","):
-            key, sep, text = (part.strip() for part in item.partition("="))
-            if not sep or key not in cls.model_fields:
-                raise ValueError(f"body: {item.strip()!r} is not KEY=VALUE with KEY one of {', '.join(cls.model_fields)}")
-            values[key] = text if key == "name" else _number(key, text)
-        return cls(**values)
-
-
-def _number(key, text):
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"body: {key} must be a number, got {text!r}") from None
 
 
 class SelectionConfig(BaseModel):
@@ -105,7 +59,8 @@ class SelectionConfig(BaseModel):
     fraction: float = Field(gt=0, le=1, description="allowed fraction F of sources with an error >= E (0.01 = 1 %)")
     candidates: list[Literal[CANDIDATE_NAMES]] = Field(default_factory=lambda: list(CANDIDATE_NAMES),
                                                      description="candidate bodies")
-    bodies: list[UserBody] = Field(default_factory=list, description="further candidates given by GM and elements")
+    bodies: list[UserBody] = Field(default_factory=list, description="further candidates given by GM and elements "
+                                   "or by an SPK kernel")
     scenario: Literal[PRESET_NAMES] = Field("nominal", description="mission scenario (core.experiment.scenarios)")
     sources: int = Field(20_000, gt=0, le=5_000_000, description="sources of the analytic model")
     catalog: str = Field("gaia-bright", min_length=1, description="'gaia-bright', 'uniform' or a file path")
@@ -132,17 +87,8 @@ class SelectionConfig(BaseModel):
 
 def candidate_deflectors(config, eph):
     """The Deflector of every candidate, in the order candidates then user bodies (a star: its components)."""
-    minor, stars = shipped_minor_bodies(), shipped_star_lenses()
-    out = {}
-    for name in config.candidates:
-        if name in DEFAULT_BODIES:
-            out[name] = (solar_system_deflector(eph, name),)
-        elif name in minor:
-            out[name] = (minor[name].deflector(eph),)
-        else:
-            out[name] = stars[name].deflectors()
-    for body in config.bodies:
-        out[body.name] = (body.minor_body().deflector(eph),)
+    out = {name: named_deflectors(eph, name) for name in config.candidates}
+    out.update({body.name: (body.deflector(eph),) for body in config.bodies})
     return out
 
 
@@ -224,11 +170,12 @@ def smallest_set(evaluator, greedy, limit_percent):
 
 
 def solve_e_percent(config, body, accuracy_uas):
-    """E%(E) of the global solve at config.confirm_sources with `body` left out (frame and zero-point removed
-    as in its stats.json)."""
+    """E%(E) of the global solve at config.confirm_sources with `body` (a name, or a user body) left out (frame
+    and zero-point removed as in its stats.json)."""
     scenario = PRESETS[config.scenario]
+    left_out = {"missing": [body]} if isinstance(body, str) else {"missing": [], "bodies": [body]}
     run = RunConfig(start=scenario.start, end=scenario.end, **scenario.law_constants(), sources=config.confirm_sources,
-                    catalog=config.catalog, missing=[body], seed=config.seed)
+                    catalog=config.catalog, seed=config.seed, **left_out)
     with tempfile.TemporaryDirectory(prefix="gaiarel-select-") as folder:
         run_pipeline(run, folder)
         table = read_errors(folder)
@@ -237,24 +184,25 @@ def solve_e_percent(config, body, accuracy_uas):
 
 
 def confirm_borderline(config, borderline, limit_percent, progress=no_progress):
-    """Rows {name, n_sources, analytic_E_percent, solve_E_percent, agree} for the borderline candidates."""
-    if not borderline or config.confirm_sources == 0:
+    """(rows {name, n_sources, analytic_E_percent, solve_E_percent, agree} for the borderline candidates, note
+    when some are left unconfirmed)."""
+    if not borderline:
         return [], None
-    solvable_by_solve = [n for n in borderline if n in DEFAULT_BODIES]
-    skipped = sorted(set(borderline) - set(solvable_by_solve))
-    note = f"not confirmed (the global solve leaves out ephemeris bodies only): {', '.join(skipped)}" if skipped else None
-    if not solvable_by_solve:
-        return [], note
-    small = config.model_copy(update={"candidates": solvable_by_solve, "bodies": []})
+    if config.confirm_sources == 0:
+        return [], f"borderline, not confirmed (confirm_sources is 0): {', '.join(borderline)}"
+    user_bodies = {body.name: body for body in config.bodies}
+    small = config.model_copy(update={"candidates": [n for n in borderline if n not in user_bodies],
+                                      "bodies": [user_bodies[n] for n in borderline if n in user_bodies]})
     errors, catalog, solvable, _ = candidate_errors(small, config.confirm_sources)
     evaluator = Evaluator(errors, catalog, solvable, config.accuracy_uas)
     rows = []
-    for i, name in enumerate(solvable_by_solve):
-        progress("confirm", i / len(solvable_by_solve))
-        analytic, solve = evaluator.e_percent([name]), solve_e_percent(config, name, config.accuracy_uas)
+    for i, name in enumerate(borderline):
+        progress("confirm", i / len(borderline))
+        analytic = evaluator.e_percent([name])
+        solve = solve_e_percent(config, user_bodies.get(name, name), config.accuracy_uas)
         rows.append({"name": name, "n_sources": config.confirm_sources, "analytic_E_percent": analytic,
                      "solve_E_percent": solve, "agree": (analytic > limit_percent) == (solve > limit_percent)})
-    return rows, note
+    return rows, None
 
 
 def run_selection(config: SelectionConfig, progress=None):

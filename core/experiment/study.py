@@ -15,24 +15,28 @@ from pathlib import Path
 import numpy as np
 
 from core.experiment.config import StudyConfig
-from core.experiment.pipeline import StageClock, generating_model, no_progress, prepare, refit_linear
+from core.experiment.pipeline import StageClock, fitting_model, generating_model, no_progress, prepare, refit_linear
 from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import RelativityModel
 from core.products.runfolder import write_run
 from core.survey.synthesis import ModelSet
+from core.vocabulary import ADDABLE_BODIES
 
 
 def study_models(config: StudyConfig, eph):
     """(models, signs): models[0] is FULL; truncation j is signs[j] * (model 0 - model j + 1), i.e. FULL less
-    its effects, or for an extra deflector (FULL + body) - FULL."""
+    its effects, or, for a row that adds bodies to the generating model (an extra deflector, a user body, a
+    shipped minor body or star lens), (FULL + bodies) - FULL. Each row is then bit for bit the difference a
+    separate solve of its RunConfig takes."""
     full = RelativityModel.full(eph)
     models, signs = [full], []
-    for _, missing, extra in config.truncations():
-        if extra:
-            models.append(generating_model(config.run_config([], extra), eph))
+    for truncation in config.truncations():
+        run_config = config.run_config(truncation)
+        if truncation.extra_deflectors or truncation.bodies or set(truncation.missing) & set(ADDABLE_BODIES):
+            models.append(generating_model(run_config, eph))
             signs.append(-1.0)
         else:
-            models.append(full.without(*missing))
+            models.append(fitting_model(run_config, eph))
             signs.append(1.0)
     return models, signs
 
@@ -45,7 +49,7 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
     clock = StageClock()
     out_dir = Path(out_dir)
     eph = default_ephemeris()
-    setup = prepare(config.run_config([], []), progress)
+    setup = prepare(config.run_config(), progress)
     models, signs = study_models(config, eph)
     setup = replace(setup, models=ModelSet.of(models, setup.start_jd, setup.end_jd, eph))
     clock.lap("catalogue")
@@ -53,15 +57,18 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
     progress("statistics", 0.0)
     rows = []
     shared = {**clock.timings, "total": round(time.perf_counter() - start, 3)}
-    for j, (label, missing, extra) in enumerate(config.truncations()):
-        run_config = config.run_config(missing, extra)
+    for j, truncation in enumerate(config.truncations()):
+        label = truncation.label
+        run_config = config.run_config(truncation)
         doc = write_run(out_dir / label, setup.catalog, refits.errors_uas[j], refits.solvable, refits.n_obs,
                         keep_parallax_zero_point=config.keep_parallax_zero_point, extra={
                             "config": run_config.model_dump(mode="json"), "study": label,
                             "n_observations": refits.n_observations, "n_primary_sources": int(len(setup.primary)),
                             **refits.convergence(j, config.tolerance_uas), "knot_seconds": refits.knot_seconds,
                             "n_occulted_transits": refits.n_occulted, "timings_s": dict(shared)})
-        rows.append({"label": label, "missing": missing, "extra_deflectors": [e.to_dict() for e in extra],
+        rows.append({"label": label, "missing": list(truncation.missing),
+                     "extra_deflectors": [e.to_dict() for e in truncation.extra_deflectors],
+                     "bodies": [body.model_dump(mode="json") for body in truncation.bodies],
                      "E_percent": doc["E_percent"], "max_abs_error": doc["max_abs_error"],
                      "parallax_zero_point_uas": doc["parallax_zero_point_uas"], "E_percent_raw": doc["E_percent_raw"],
                      "converged": doc["converged"], "iterations": doc["iterations"], "run": label})

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from jplephem.exceptions import OutOfRangeError
-from jplephem.spk import SPK
+from jplephem.spk import SPK, BaseSegment
 
 from core.physics.constants import JD_J2000, SECONDS_PER_DAY
 from core.physics.hermite import hermite_coefficients, hermite_piece_nb, hermite_slope_nb, hermite_value_nb
@@ -113,7 +113,9 @@ def _evaluate_hermite(coef, t0_jd, step_days, t_jd):
 
 
 class Ephemeris:
-    """An SPK kernel giving BCRS states of the bodies in `NAIF_CODE` (and any other NAIF code it chains to 0)."""
+    """An SPK kernel giving BCRS states of the bodies in `NAIF_CODE` by name, and of any NAIF code (int) relative
+    to the code its segments chain it to (`links`: 0, the SSB, for a planetary kernel; usually 10, the Sun, for
+    a small-body kernel)."""
 
     def __init__(self, spk_path, grid_step_days=0.25):
         self.path = str(spk_path)
@@ -129,17 +131,37 @@ class Ephemeris:
     def __repr__(self):
         return f"Ephemeris({self.name!r}, {jd_to_iso(self.start_jd)[:10]}..{jd_to_iso(self.end_jd)[:10]})"
 
-    def _chain_or_none(self, code):
+    def links(self, code):
+        """(segments from NAIF `code` towards the SSB as far as this kernel goes, the NAIF code where they end:
+        0 for the SSB); no segment for `code` gives ([], code)."""
         chain = []
         while code != 0:
             segment = next((s for (c, t), s in self._segments.items() if t == code), None)
             if segment is None:
-                return None
+                break
             chain.append(segment)
             code = segment.center
-        return chain
+        return chain, code
+
+    def _chain_or_none(self, code):
+        chain, end = self.links(code)
+        return chain if end == 0 else None
+
+    def check_readable(self, code):
+        """Raise UnknownBodyError unless this kernel has readable segments for NAIF `code`."""
+        self._chain(int(code))
 
     def _chain(self, body):
+        """The segments of a body name (to the SSB) or of an integer NAIF code (to where this kernel ends)."""
+        if isinstance(body, int | np.integer):
+            chain, _ = self.links(int(body))
+            if not chain:
+                raise UnknownBodyError(f"{self.name} has no segment for NAIF code {body}")
+            unreadable = [s for s in chain if type(s) is BaseSegment]  # jplephem's class for unsupported types
+            if unreadable:
+                raise UnknownBodyError(f"{self.name}: segment {unreadable[0].target} (SPK type {unreadable[0].data_type}) "
+                                       "cannot be read; jplephem reads SPK types 2, 3 and 9")
+            return chain
         if body not in self.bodies:
             raise UnknownBodyError(f"unknown body {body!r}; {self.name} provides: {', '.join(self.bodies)}")
         return self._chain_or_none(NAIF_CODE[body])

@@ -23,6 +23,7 @@ import numpy as np
 from core.physics import constants as const
 from core.physics.grem.model import Deflector
 from core.physics.grem.source import normal_triad
+from core.vocabulary import STAR_LENS_NAMES  # noqa: F401  (re-exported: the names of the shipped lenses)
 
 PARSEC_KM = const.AU_KM * 648_000.0 / np.pi  # IAU 2015 Resolution B2
 
@@ -66,9 +67,10 @@ class StarLens:
         out = []
         for label, ra_deg, dec_deg, mass_msun in self.components:
             position = normal_triad(np.radians(ra_deg), np.radians(dec_deg))[2] * self.distance_pc * PARSEC_KM
-            out.append(Deflector(name=f"{self.name}-{label}" if len(self.components) > 1 else self.name,
+            several = len(self.components) > 1
+            out.append(Deflector(name=f"{self.name}-{label}" if several else self.name,
                                  gm_km3_s2=const.GM_KM3_S2["sun"] * mass_msun * factor, radius_km=0.0,
-                                 state=functools.partial(static_state, position)))
+                                 state=functools.partial(static_state, position), group=self.name if several else ""))
         return tuple(out)
 
 
@@ -87,5 +89,3 @@ def shipped_star_lenses():
                            1000.0 / float(lens["parallax_mas"]), lens["source"])
             for name, lens in data["lenses"].items()}
 
-
-STAR_LENS_NAMES = ("alpha-cen",)

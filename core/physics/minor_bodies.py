@@ -24,6 +24,7 @@ from importlib import resources
 import numpy as np
 
 from core.physics import constants as const
+from core.physics.ephemeris import Ephemeris, UnknownBodyError
 from core.physics.grem.model import Deflector
 from core.vocabulary import MINOR_BODY_NAMES  # noqa: F401  (re-exported: the names of the shipped bodies)
 
@@ -137,3 +138,26 @@ def shipped_minor_bodies():
                             {**body["source"], "designation": body["designation"]})
             for name, body in data["bodies"].items()}
 
+
+
+def spk_deflector(name, gm_km3_s2, radius_km, kernel_path, target, eph):
+    """The Deflector of NAIF body `target` read from the SPK kernel at `kernel_path` (types 2, 3, 9), chained to
+    the SSB through `eph` where the kernel stops (a small-body kernel usually gives the body relative to the
+    Sun, 10). Raises UnknownBodyError naming what is missing."""
+    kernel = Ephemeris(kernel_path)
+    kernel.check_readable(target)
+    _, center = kernel.links(target)
+    if center != 0:
+        eph.check_readable(center)
+        if eph.links(center)[1] != 0:
+            raise UnknownBodyError(f"{kernel.name} gives NAIF {target} relative to {center}, which {eph.name} does "
+                                   "not chain to the solar-system barycentre")
+
+    def state(t_jd):
+        x, v = kernel.state(target, t_jd)
+        if center == 0:
+            return x, v
+        x_center, v_center = eph.state(center, t_jd)
+        return x + x_center, v + v_center
+
+    return Deflector(name=name, gm_km3_s2=float(gm_km3_s2), radius_km=float(radius_km), state=state)

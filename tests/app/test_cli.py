@@ -77,11 +77,11 @@ def _subcommand(name):
 
 
 @pytest.mark.parametrize("command, model, renamed", [
-    ("solve", RunConfig, {"extra_deflectors": "--extra-deflector"}),
-    ("study", StudyConfig, {"extra_deflectors": "--extra-deflector", "combinations": "--combination",
-                            "missing": None, "mode": None}),
-    ("analytic", AnalyticConfig, {"extra_deflectors": "--extra-deflector", "retarded_time": "--no-retarded",
-                                  "model": None}),
+    ("solve", RunConfig, {"extra_deflectors": "--extra-deflector", "bodies": "--body"}),
+    ("study", StudyConfig, {"extra_deflectors": "--extra-deflector", "bodies": "--body",
+                            "combinations": "--combination", "missing": None, "mode": None}),
+    ("analytic", AnalyticConfig, {"extra_deflectors": "--extra-deflector", "bodies": "--body",
+                                  "retarded_time": "--no-retarded", "model": None}),
 ])
 def test_every_config_field_has_its_option(command, model, renamed):
     options = {o for action in _subcommand(command)._actions for o in action.option_strings}
@@ -162,6 +162,9 @@ def test_bad_input_exits_2_with_one_line(gaiarel, args, option):
     (["--start", "2015-01-01T00:00", "--end", "2014-01-01T00:00"], "--end"),
     (["--end", "2070-01-01T00:00"], "--end"),
     (["--extra-deflector", "mass=3"], "--extra-deflector"),
+    (["--body", "name=rock,a_au=2.5"], "--body"),  # no GM
+    (["--body", "name=ceres,gm_km3_s2=1,a_au=2.5"], "--body"),  # a shipped body's name
+    (["--body", "name=vesta,gm_km3_s2=17.3,spk_path=/nonexistent/vesta.bsp,spk_target=2000004"], "--body"),
     (["--mode", "fast"], "--mode"),
 ])
 def test_solve_bad_options_exit_2(gaiarel, args, option):
@@ -169,6 +172,16 @@ def test_solve_bad_options_exit_2(gaiarel, args, option):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and option in lines[0] and "Traceback" not in result.stderr
+
+
+def test_solve_takes_shipped_and_user_bodies(gaiarel, tmp_path):
+    result = gaiarel("solve", "--sources", "300", "--catalog", "uniform", "--end", "2014-07-01T00:00",
+                     "--fix-attitude", "--missing", "alpha-cen,ceres", "--body",
+                     "name=rock,gm_km3_s2=6.26e4,a_au=5.2,e=0.05,i_deg=1.3", "--out", str(tmp_path / "run"), "--json")
+    assert result.returncode == 0, result.stderr
+    config = json.loads(result.stdout)["config"]
+    assert config["missing"] == ["alpha-cen", "ceres"] and [b["name"] for b in config["bodies"]] == ["rock"]
+    assert config["bodies"][0]["a_au"] == 5.2 and config["bodies"][0]["radius_km"] == 0.0
 
 
 # A refused run exits 2 before anything starts, naming the option and the limit.

@@ -143,6 +143,8 @@ def test_stage_progress_never_decreases_within_a_stage_and_restarts_with_the_nex
     ({"missing": [], "sources": 15_000}, "run", "full model, 1.5e4 src"),
     ({"missing": [], "sources": 1000, "extra_deflectors": [{"mass_mjup": 1000.0, "x_au": 0.0, "y_au": 0.0,
                                                             "z_au": 100.0}]}, "run", "+1000 MJup at 100 au, 1e3 src"),
+    ({"missing": ["ceres"], "sources": 1000, "bodies": [{"name": "rock", "gm_km3_s2": 1.0, "a_au": 2.5}]}, "run",
+     "no ceres, +rock, 1e3 src"),
     ({"model": "analytic", "missing": ["saturn"], "sources": 1_000_000}, "run", "analytic saturn, 1e6 src"),
     ({"only": ["sun", "moon"], "combinations": [["sun", "moon"]], "sources": 2000}, "study",
      "study of 3 truncations, 2e3 src"),

@@ -120,6 +120,10 @@ def test_cancel_running_and_queued_runs(make_client):
     ({"mode": "quantum"}, "mode"),
     ({"knot_seconds": -1}, "knot_seconds"),
     ({"extra_deflectors": [{"mass_mjup": -1, "x_au": 0, "y_au": 0, "z_au": 1}]}, "mass_mjup"),
+    ({"bodies": [{"name": "rock", "gm_km3_s2": 1.0}]}, "a_au"),
+    # a kernel would be a path on the server: over HTTP a user body is given by its elements only
+    ({"bodies": [{"name": "vesta", "gm_km3_s2": 17.3, "spk_path": "/tmp/vesta.bsp", "spk_target": 2000004}]},
+     "spk_path"),
     ({"colour": "blue"}, "colour"),
 ])
 def test_invalid_runs_are_422_naming_the_field(idle_client, body, field):
@@ -127,6 +131,14 @@ def test_invalid_runs_are_422_naming_the_field(idle_client, body, field):
     assert field in error_fields(problem), problem
     assert field in problem["detail"]
     assert idle_client.get("/api/runs").json()["count"] == 0
+
+
+def test_a_run_may_add_shipped_and_user_bodies(idle_client):
+    rock = {"name": "rock", "gm_km3_s2": 6.26e4, "a_au": 5.2}
+    response = idle_client.post("/api/runs", json={**SMALL_RUN, "missing": ["ceres", "alpha-cen"], "bodies": [rock]})
+    assert response.status_code == 202, response.text
+    config = run_state(idle_client, response.json()["id"])["config"]
+    assert config["missing"] == ["ceres", "alpha-cen"] and config["bodies"][0]["name"] == "rock"
 
 
 def test_sources_limit_names_the_maximum(idle_client):

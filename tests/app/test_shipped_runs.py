@@ -14,7 +14,7 @@ from app.jobs.store import RunRecord, study_run_id
 from app.precompute import ANALYTIC_NAME, DEFAULT_SOURCES, FICTITIOUS_DEFLECTOR, SIZE_BUDGET_BYTES, STUDY_NAME
 from app.services.runs import job_folder, precomputed_entries
 from app.settings import PACKAGED_STATIC_RUNS_DIR, Settings
-from core.experiment.config import AnalyticConfig, StudyConfig
+from core.experiment.config import AnalyticConfig, RunConfig, StudyConfig
 from core.products import runfolder
 from core.products.runfolder import SCHEMA_VERSION
 from core.products.skymap import pixel_counts
@@ -124,23 +124,31 @@ def test_the_shipped_runs_were_made_by_precompute_with_its_defaults():
     assert _stats(ANALYTIC_NAME)["provenance"]["command"] == "gaiarel precompute"
 
 
+def _as_today(model, config: dict) -> dict:
+    """A shipped config read with today's model and dumped again: a field added since with a default that
+    changes nothing reads as that default; a field renamed (extra fields are forbidden) or re-defaulted (the
+    shipped value differs) shows."""
+    return model.model_validate(config).model_dump(mode="json")
+
+
 def test_the_shipped_study_has_todays_config_and_every_truncation():
-    """The study's config equals today's StudyConfig of the defaults (a field added, renamed or re-defaulted
-    since the runs were made shows here), its rows are every effect of core.vocabulary.EFFECTS plus the
-    fictitious deflector, and each row's run holds the RunConfig a separate `gaiarel solve` would use."""
+    """The study's config, read with today's StudyConfig, equals that of the defaults, its rows are every effect
+    of core.vocabulary.EFFECTS plus the fictitious deflector, and each row's run holds the RunConfig a separate
+    `gaiarel solve` would use."""
     study, _ = _default_configs()
     document = json.loads((PACKAGED_STATIC_RUNS_DIR / STUDY_NAME / "study.json").read_text())
-    assert document["config"] == study.model_dump(mode="json")
+    assert _as_today(StudyConfig, document["config"]) == study.model_dump(mode="json")
     assert [row["label"] for row in document["rows"]] == [*EFFECTS, "extra-1"]
     assert document["kappa"] == list(KAPPA)
-    for (label, missing, extra), row in zip(study.truncations(), document["rows"], strict=True):
+    for truncation, row in zip(study.truncations(), document["rows"], strict=True):
         stats = _stats(study_run_id(STUDY_NAME, row["run"]))
-        assert row["label"] == label and stats["config"] == study.run_config(missing, extra).model_dump(mode="json")
+        assert row["label"] == truncation.label
+        assert _as_today(RunConfig, stats["config"]) == study.run_config(truncation).model_dump(mode="json")
 
 
 def test_the_shipped_analytic_run_has_todays_config():
     _, analytic = _default_configs()
-    assert _stats(ANALYTIC_NAME)["config"] == analytic.model_dump(mode="json")
+    assert _as_today(AnalyticConfig, _stats(ANALYTIC_NAME)["config"]) == analytic.model_dump(mode="json")
 
 
 @pytest.mark.parametrize("run_id", SHIPPED_RUNS)

@@ -4,11 +4,13 @@ section (as `gaiarel select --json` and `gaiarel cross-section --json`)."""
 from typing import Literal
 
 from fastapi import APIRouter
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 from app.api.deps import SettingsDep, TokenDep
 from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES
+from app.schemas import SERVED_BODIES_DESCRIPTION
 from app.services import selection as service
+from core.experiment.config import KeplerianBody
 from core.experiment.cross_section import CrossSectionConfig
 from core.experiment.scenarios import MissionScenario
 from core.experiment.selection import SelectionConfig
@@ -18,15 +20,17 @@ router = APIRouter(tags=["selection"], responses=PROBLEM_RESPONSES)
 
 
 class SelectionRequest(SelectionConfig):
-    """The fields of `gaiarel select`; a built-in catalogue."""
+    """The fields of `gaiarel select`; a built-in catalogue, user bodies by their elements."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+    bodies: list[KeplerianBody] = Field(default_factory=list, description=SERVED_BODIES_DESCRIPTION)
 
 
 class CrossSectionRequest(CrossSectionConfig):
-    """The fields of `gaiarel cross-section`; a built-in catalogue."""
+    """The fields of `gaiarel cross-section`; a built-in catalogue, a user body by its elements."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
+    user_body: KeplerianBody | None = Field(None, description="a body given by GM and elements instead")
 
 
 class RankedBody(BaseModel):

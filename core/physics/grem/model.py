@@ -22,7 +22,10 @@ from core.vocabulary import CHUNK_ROWS, DEFAULT_BODIES, EFFECTS  # noqa: F401  (
 
 @dataclass(frozen=True)
 class Deflector:
-    """A deflecting body: name, GM (km^3/s^2), radius (km), BCRS state function t_jd -> (x_km, v_kms), optional J2."""
+    """A deflecting body: name, GM (km^3/s^2), radius (km), BCRS state function t_jd -> (x_km, v_kms), optional J2.
+
+    `group` names the body a component belongs to (a binary star's 'alpha-cen' for 'alpha-cen-A'); '' for a body
+    of its own. `RelativityModel.without(group)` removes every component."""
 
     name: str
     gm_km3_s2: float
@@ -31,6 +34,12 @@ class Deflector:
     j2: float = 0.0
     j2_radius_km: float = 0.0
     pole: tuple = (0.0, 0.0, 1.0)
+    group: str = ""
+
+    @property
+    def body(self):
+        """The body this deflector stands for: its group, or its own name."""
+        return self.group or self.name
 
 
 def _pole_vector(body):
@@ -92,8 +101,9 @@ class RelativityModel:
 
     @property
     def effects(self):
-        """The effects this model contains, named as in EFFECTS (extra bodies by their names)."""
-        return self.body_names + (("quadrupoles",) if self.quadrupoles else ()) + (
+        """The effects this model contains, named as in EFFECTS (extra bodies by their names, a multiple star by
+        its group)."""
+        return tuple(dict.fromkeys(d.body for d in self.deflectors)) + (("quadrupoles",) if self.quadrupoles else ()) + (
             ("relativistic-aberration",) if self.relativistic_aberration else ())
 
     def without(self, *effects):
@@ -104,22 +114,27 @@ class RelativityModel:
                 model = replace(model, quadrupoles=False)
             elif effect == "relativistic-aberration":
                 model = replace(model, relativistic_aberration=False)
-            elif effect in model.body_names:
-                model = replace(model, deflectors=tuple(d for d in model.deflectors if d.name != effect))
+            elif effect in model.body_names or effect in (d.group for d in model.deflectors):
+                model = replace(model, deflectors=tuple(d for d in model.deflectors if effect not in (d.name, d.group)))
             else:
                 raise ValueError(f"unknown effect {effect!r}; valid: {', '.join(self.effects)}")
         return model
 
+    def with_deflectors(self, *deflectors):
+        """A copy with these Deflectors appended; a name already in the model raises ValueError."""
+        for deflector in deflectors:
+            if deflector.name in self.body_names:
+                raise ValueError(f"a deflector named {deflector.name!r} is already in the model")
+        return replace(self, deflectors=self.deflectors + tuple(deflectors))
+
     def with_deflector(self, name, gm_km3_s2, position_km, velocity_kms=(0.0, 0.0, 0.0),
                        t_ref_jd=const.JD_J2000, radius_km=0.0):
         """A copy with an extra fictitious body at a BCRS position (km) at t_ref, moving uniformly (km/s)."""
-        if name in self.body_names:
-            raise ValueError(f"a deflector named {name!r} is already in the model")
         if not gm_km3_s2 > 0:
             raise ValueError(f"GM of {name!r} must be positive, got {gm_km3_s2}")
         body = FictitiousBody(name, float(gm_km3_s2), tuple(position_km), tuple(velocity_kms), float(t_ref_jd))
-        deflector = Deflector(name=name, gm_km3_s2=float(gm_km3_s2), radius_km=float(radius_km), state=body.state)
-        return replace(self, deflectors=self.deflectors + (deflector,))
+        return self.with_deflectors(Deflector(name=name, gm_km3_s2=float(gm_km3_s2), radius_km=float(radius_km),
+                                              state=body.state))
 
     def body_positions(self, t_jd, x_obs_km):
         """Observer -> body vectors x_B(t_r) - x_o (km) for every deflector, list of (..., 3)."""

@@ -14,16 +14,16 @@ from core.experiment.analytic import (
     analytic_errors,
     fitted_circular_orbit,
     infinite_limit_errors,
-    named_deflector,
     on_orbit,
     random_scan_angles,
     scan_directions,
     scan_projected_partials,
     single_deflector_model,
 )
-from core.experiment.config import ExtraDeflector, RunConfig
+from core.experiment.config import AnalyticConfig, ExtraDeflector, RunConfig
 from core.experiment.pipeline import attitude_splines, generating_model, linear_system, observe, prepare
 from core.physics import constants as const
+from core.physics.deflectors import named_deflectors
 from core.physics.grem import Deflector, coordinate_direction, direction_partials, normal_triad, ra_dec, unit
 from core.physics.grem.source import time_since_epoch_yr
 from core.physics.time import iso_to_jd
@@ -52,7 +52,7 @@ def uniform_observations(n_sources, n_times, t0_jd, t1_jd):
 
 @pytest.fixture(scope="module")
 def jupiter(eph):
-    return named_deflector(eph, "jupiter")
+    return named_deflectors(eph, "jupiter")[0]
 
 
 def test_zero_deflection_gives_exactly_zero_errors(eph, observer, jupiter):
@@ -80,12 +80,12 @@ def test_scan_projected_partials_equal_the_grem_partials(observer):
 
 def test_extra_deflector_is_the_solve_one(eph):
     extra = ExtraDeflector(mass_mjup=1000.0, x_au=0.0, y_au=0.0, z_au=100.0)
-    ours = named_deflector(eph, extra=extra)
+    (ours,) = AnalyticConfig(missing=[], extra_deflectors=[extra]).deflectors(eph)
     theirs = generating_model(RunConfig(missing=[], extra_deflectors=[extra]), eph).deflectors[-1]
     assert (ours.name, ours.gm_km3_s2) == (theirs.name, theirs.gm_km3_s2)
     np.testing.assert_array_equal(ours.state(np.array([T0]))[0], theirs.state(np.array([T0]))[0])
     with pytest.raises(ValueError, match="pluto"):
-        named_deflector(eph, "pluto")
+        named_deflectors(eph, "pluto")
 
 
 @pytest.fixture(scope="module")
@@ -149,9 +149,9 @@ def test_circular_orbits_reproduce_jupiters_distance(eph, observer):
     assert np.abs(circular / exact - 1.0).max() < 0.05
     # the circular orbits drive the infinite limit like the ephemeris does
     catalog = uniform_catalog(200, seed=5)
-    model = on_orbit(named_deflector(eph, "jupiter"), jupiter_orbit)
+    model = on_orbit(named_deflectors(eph, "jupiter")[0], jupiter_orbit)
     approx = infinite_limit_errors(catalog.ra_rad, catalog.dec_rad, model, observer_orbit, T0, FIVE_YEARS)
-    ephemeris = infinite_limit_errors(catalog.ra_rad, catalog.dec_rad, named_deflector(eph, "jupiter"), observer,
+    ephemeris = infinite_limit_errors(catalog.ra_rad, catalog.dec_rad, named_deflectors(eph, "jupiter")[0], observer,
                                       T0, FIVE_YEARS)
     assert np.std(approx[:, 0]) == pytest.approx(np.std(ephemeris[:, 0]), rel=0.2)
 

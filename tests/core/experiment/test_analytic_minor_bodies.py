@@ -37,8 +37,8 @@ def test_an_unknown_body_is_refused_naming_the_option(tmp_path, capsys):
 
 @pytest.mark.parametrize("name", MINOR_BODY_NAMES)
 def test_every_shipped_body_resolves_to_a_deflector(name):
-    from core.experiment.analytic import named_deflector
+    from core.physics.deflectors import named_deflectors
     from core.physics.ephemeris import default_ephemeris
 
-    deflector = named_deflector(default_ephemeris(), name)
+    (deflector,) = named_deflectors(default_ephemeris(), name)
     assert deflector.name == name and deflector.gm_km3_s2 == shipped_minor_bodies()[name].gm_km3_s2

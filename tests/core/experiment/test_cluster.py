@@ -63,7 +63,7 @@ def test_study_truncations_equal_the_in_process_refit(client):
                                                                      "y_au": 0.0, "z_au": 100.0}],
                          **{**SMALL, "missing": []})
     eph = default_ephemeris()
-    setup = prepare(config.run_config([], []))
+    setup = prepare(config.run_config())
     models, signs = study_models(config, eph)
     setup = replace(setup, models=ModelSet.of(models, setup.start_jd, setup.end_jd, eph))
     assert signs == [1.0, 1.0, -1.0]

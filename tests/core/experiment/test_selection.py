@@ -7,10 +7,10 @@ import pytest
 from pydantic import ValidationError
 
 from core.experiment.analytic import AnalyticConfig, run_analytic
+from core.experiment.config import KeplerianBody, parse_user_body
 from core.experiment.selection import (
     Evaluator,
     SelectionConfig,
-    UserBody,
     greedy_selection,
     run_selection,
     smallest_set,
@@ -22,7 +22,7 @@ SMALL = {"sources": 3000, "catalog": "uniform", "seed": 2}
 
 @pytest.fixture(scope="module")
 def planets_1uas_1pct():
-    tiny = UserBody(name="tiny", gm_km3_s2=1e-6, radius_km=1.0, a_au=2.5, e=0.1, i_deg=5.0)
+    tiny = KeplerianBody(name="tiny", gm_km3_s2=1e-6, radius_km=1.0, a_au=2.5, e=0.1, i_deg=5.0)
     config = SelectionConfig(accuracy_uas=1.0, fraction=0.01, bodies=[tiny],
                              candidates=["mercury", "venus", "earth", "mars", "jupiter", "saturn"], **SMALL)
     return run_selection(config)
@@ -89,10 +89,10 @@ def test_cancelling_errors_let_a_smaller_set_suffice():
 
 
 def test_user_body_spec_and_repeated_names():
-    body = UserBody.from_spec("name=tiny,gm_km3_s2=1e-6,a_au=2.5")
-    assert (body.name, body.gm_km3_s2, body.a_au) == ("tiny", 1e-6, 2.5)
+    body = parse_user_body("name=tiny,gm_km3_s2=1e-6,a_au=2.5")
+    assert isinstance(body, KeplerianBody) and (body.name, body.gm_km3_s2, body.a_au) == ("tiny", 1e-6, 2.5)
     with pytest.raises(ValueError, match="KEY=VALUE"):
-        UserBody.from_spec("name=tiny,mass=3")
+        parse_user_body("name=tiny,mass=3")
     with pytest.raises(ValidationError, match="repeated: jupiter"):
         SelectionConfig(accuracy_uas=1.0, fraction=0.01, candidates=["jupiter", "jupiter"])
 

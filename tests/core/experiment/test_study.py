@@ -14,6 +14,9 @@ from core.experiment.study import run_study
 
 COMMON = dict(sources=600, catalog="uniform", end="2015-01-01T00:00", seed=3, primary_sources=400)
 EXTRA = {"mass_mjup": 1000.0, "x_au": 0.0, "y_au": 0.0, "z_au": 100.0}
+# A user body: a 1000-Ceres-mass body on an orbit near Jupiter's (to make its errors visible).
+ROCK = {"name": "rock", "gm_km3_s2": 6.26e4, "radius_km": 500.0, "a_au": 5.2, "e": 0.05, "i_deg": 1.3,
+        "node_deg": 100.0, "peri_deg": 270.0, "mean_anomaly_deg": 60.0}
 COLUMNS = ("d_ra_cosdec_uas", "d_dec_uas", "d_parallax_uas", "d_pmra_uas_yr", "d_pmdec_uas_yr")
 
 
@@ -25,18 +28,19 @@ def _errors(folder):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    config = StudyConfig(only=["jupiter", "sun", "quadrupoles"], combinations=[["saturn", "uranus"]],
-                         extra_deflectors=[EXTRA], **COMMON)
+    config = StudyConfig(only=["jupiter", "sun", "quadrupoles", "alpha-cen"], combinations=[["saturn", "uranus"], ["ceres", "pallas"]],
+                         extra_deflectors=[EXTRA], bodies=[ROCK], **COMMON)
     return config, run_study(config, out), out
 
 
 def test_each_row_equals_a_separate_solve(study, tmp_path):
     config, document, out = study
-    assert [row["label"] for row in document["rows"]] == ["jupiter", "sun", "quadrupoles", "saturn+uranus",
-                                                          "extra-1"]
-    for row in document["rows"]:
-        alone = run_pipeline(config.run_config(row["missing"], [config.extra_deflectors[0]] if row["extra_deflectors"]
-                                               else []), tmp_path / row["label"])
+    assert [row["label"] for row in document["rows"]] == ["jupiter", "sun", "quadrupoles", "alpha-cen",
+                                                          "saturn+uranus", "ceres+pallas", "extra-1", "rock"]
+    for truncation, row in zip(config.truncations(), document["rows"], strict=True):
+        if row["label"] in ("alpha-cen", "ceres+pallas", "extra-1", "rock"):  # the added bodies have a signal
+            assert row["max_abs_error"] > 1e-5, row["label"]
+        alone = run_pipeline(config.run_config(truncation), tmp_path / row["label"])
         assert np.nanmax(np.abs(_errors(out / row["run"]) - _errors(tmp_path / row["label"]))) < 1e-6
         assert row["E_percent"] == alone["E_percent"] and row["max_abs_error"] == alone["max_abs_error"]
         stats = json.loads((out / row["run"] / "stats.json").read_text())
