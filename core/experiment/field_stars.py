@@ -35,8 +35,10 @@ lens can exceed in several groups). Assumptions (each in docs/noise.md):
 3. masses: the Kroupa 2001 mass function between `m_min` and `m_max` (present-day, assumed cut at 1 M_sun);
 4. distances: D_S = 1 / parallax with parallaxes below PARALLAX_FLOOR_MAS (and non-finite ones) set to it,
    which overestimates the counts of those sources (the counts grow with D_S);
-5. weak field, linear relative motion (theta >> mu_rel T) and a constant lensed parallax ellipse: `validity`
-   reports how much of each count satisfies this.
+5. weak field, linear relative motion (theta >> mu_rel T, pi_rel) and, for the parallax, a negligible
+   quadratic term (theta >> q mu^2 / (g pi_rel), see `parallax_response`): `validity` reports how much of
+   each count satisfies this; where it fails the closed forms overestimate the proper-motion and position
+   counts (a lens passing within mu T gives a bounded error) and miss the quadratic parallax term.
 
 Units are in the names: pc, km/s, M_sun, uas (positions, parallax) and uas/yr (proper motions); directions
 ICRS unless `_gal` (heliocentric Galactic Cartesian, x towards the Galactic centre, z to the north pole).
@@ -52,6 +54,7 @@ from core.physics import constants as const
 from core.physics.grem.source import normal_triad, time_since_epoch_yr
 from core.physics.microlensing import PARSEC_KM
 from core.physics.vectors import dot
+from core.vocabulary import CHUNK_ROWS
 
 GM_SUN_OVER_C2_PC = const.GM_KM3_S2["sun"] / const.C_KMS**2 / PARSEC_KM
 AU_PC = const.AU_KM / PARSEC_KM
@@ -72,7 +75,11 @@ POSITION_COMPONENT_FACTOR = 0.5 + 1.0 / np.pi
 
 PARALLAX_FLOOR_MAS = 0.1  # D_S <= 10 kpc
 GROUPS = ("position", "parallax", "proper_motion")
-VALIDITY_RATIO = 3.0  # theta_kappa >= 3 mu T counts as "linear motion holds"
+# `validity`: theta_kappa >= MOTION_RATIO max(mu T, pi_rel) (the fitted proper-motion area around a moving lens
+# is the closed form's within 10 % down to theta_kappa = 0.6 mu T, and falls below it further in: tested), and
+# for the parallax a quadratic term at most 1 / QUADRATIC_RATIO of the linear one.
+MOTION_RATIO = 1.0
+QUADRATIC_RATIO = 3.0
 CHUNK_SOURCES = 8192
 
 
@@ -205,14 +212,17 @@ def e_percent(counts):
 
 
 def validity(ra_rad, dec_rad, source_distance_pc, parallax_response_g, kappa_uas, mission_yr,
-             model=FieldStarModel(), ratio=VALIDITY_RATIO):
-    """Per group, the fraction (K,) of the catalogue's expected count at each kappa that comes from lenses whose
-    threshold radius theta_kappa is >= `ratio` times their motion max(mu T, pi_rel) over the mission (a lens of the
-    mass-weighted mean mass <M^2>/<M> moving at <v_perp>), i.e. where the closed forms hold; and the smallest
-    theta_kappa / theta_E (the weak-field margin) over those nodes."""
+             model=FieldStarModel(), quadratic_response_q=0.0):
+    """Where the closed forms hold: per group, the fraction (K,) of the catalogue's expected count at each kappa
+    that comes from lenses whose threshold radius theta_kappa is >= MOTION_RATIO times their motion over the
+    mission, max(mu T, pi_rel) (a lens of the mass-weighted mean mass <M^2>/<M> moving at <v_perp>); for the
+    parallax also theta_kappa >= QUADRATIC_RATIO q mu^2 / (g pi_rel) (the quadratic term of `parallax_response`
+    at most 1/QUADRATIC_RATIO of the linear one; q per source, yr^2). Also returns the smallest
+    theta_kappa / theta_E over the valid nodes (the weak-field margin)."""
     d_s = np.asarray(source_distance_pc, dtype=float)
     n_dir = galactic_directions(ra_rad, dec_rad)
     g = np.broadcast_to(np.asarray(parallax_response_g, dtype=float), d_s.shape)
+    q = np.broadcast_to(np.asarray(quadratic_response_q, dtype=float), d_s.shape)
     kappa_rad = np.asarray(kappa_uas, dtype=float) * const.UAS
     valid = {group: np.zeros(kappa_rad.size) for group in GROUPS}
     total = {group: np.zeros(kappa_rad.size) for group in GROUPS}
@@ -223,14 +233,17 @@ def validity(ra_rad, dec_rad, source_distance_pc, parallax_response_g, kappa_uas
         theta_e2 = 4 * GM_SUN_OVER_C2_PC * model.mass_weighted_mean_msun * (1.0 - x) / d_l  # rad^2
         mu = v * KMS_IN_PC_PER_YR / d_l  # rad/yr
         pi_rel = AU_PC * (1.0 - x) / d_l  # rad
+        g_sl = np.maximum(g[sl, None], 1e-300)
         radius2 = {"position": theta_e2[..., None] ** 2 / kappa_rad**2,
-                   "parallax": theta_e2[..., None] * (g[sl, None] * pi_rel)[..., None] / kappa_rad,
+                   "parallax": theta_e2[..., None] * (g_sl * pi_rel)[..., None] / kappa_rad,
                    "proper_motion": theta_e2[..., None] * mu[..., None] / kappa_rad}
         weight = {"position": dd * rho * (1 - x) ** 2, "parallax": g[sl, None] * dd * rho * (1 - x) ** 2,
                   "proper_motion": dd * rho * v * (1 - x)}
-        motion2 = np.maximum(mu * mission_yr, pi_rel)[..., None] ** 2
+        motion = np.maximum(mu * mission_yr, pi_rel)
+        needed = {group: MOTION_RATIO * motion for group in GROUPS}
+        needed["parallax"] = np.maximum(needed["parallax"], QUADRATIC_RATIO * q[sl, None] * mu**2 / (g_sl * pi_rel))
         for group in GROUPS:
-            ok = radius2[group] >= ratio**2 * motion2
+            ok = radius2[group] >= needed[group][..., None] ** 2
             valid[group] += np.sum(weight[group][..., None] * ok, axis=(0, 1))
             total[group] += np.sum(weight[group][..., None], axis=(0, 1)) * np.ones(kappa_rad.size)
             margin = np.where(ok, radius2[group] / theta_e2[..., None], np.inf)
@@ -247,25 +260,26 @@ def parallax_response(params, source_index, t_jd, theta_rad, observer):
     A lens at theta_vec = theta e^{i phi} (complex alpha* + i delta, lens -> source) moving at mu_rel gives the
     parallax error theta_E^2 [pi_rel (a cos 2phi + b sin 2phi) / theta^2 + c . w], w = conj(mu)^2 / conj(theta)^3
     (the second-order term of theta_E^2 / conj(theta(t))), which `validity` bounds."""
-    ra, dec = params.ra_rad[source_index], params.dec_rad[source_index]
-    x_obs, _ = observer.state(t_jd)
-    e_alpha, e_delta, l = normal_triad(ra, dec)
-    s = scan_directions(l, theta_rad)
-    tau_yr = time_since_epoch_yr(l, t_jd, params.epoch_jd, x_obs)
-    b = scan_projected_partials(s, e_alpha, e_delta, tau_yr, x_obs)
-    p_alpha, p_delta = -dot(x_obs, e_alpha) / const.AU_KM, -dot(x_obs, e_delta) / const.AU_KM
-    s_alpha, s_delta = dot(s, e_alpha), dot(s, e_delta)
-    signals = (s_alpha * p_alpha - s_delta * p_delta, s_alpha * p_delta + s_delta * p_alpha,
-               s_alpha * tau_yr**2, s_delta * tau_yr**2)
     n = params.ra_rad.size
-    normal = np.stack([np.stack([np.bincount(source_index, b[:, i] * b[:, j], n) for j in range(5)], -1)
-                       for i in range(5)], -2)
+    normal, rhs = np.zeros((n, 5, 5)), np.zeros((4, n, 5))
+    for lo in range(0, np.size(t_jd), CHUNK_ROWS):
+        src, t, theta = (a[lo:lo + CHUNK_ROWS] for a in (source_index, t_jd, theta_rad))
+        x_obs, _ = observer.state(t)
+        e_alpha, e_delta, l = normal_triad(params.ra_rad[src], params.dec_rad[src])
+        s = scan_directions(l, theta)
+        tau_yr = time_since_epoch_yr(l, t, params.epoch_jd, x_obs)
+        b = scan_projected_partials(s, e_alpha, e_delta, tau_yr, x_obs)
+        p_alpha, p_delta = -dot(x_obs, e_alpha) / const.AU_KM, -dot(x_obs, e_delta) / const.AU_KM
+        s_alpha, s_delta = dot(s, e_alpha), dot(s, e_delta)
+        signals = (s_alpha * p_alpha - s_delta * p_delta, s_alpha * p_delta + s_delta * p_alpha,
+                   s_alpha * tau_yr**2, s_delta * tau_yr**2)
+        for i in range(5):
+            for j in range(5):
+                normal[:, i, j] += np.bincount(src, b[:, i] * b[:, j], n)
+            for k, o in enumerate(signals):
+                rhs[k, :, i] += np.bincount(src, b[:, i] * o, n)
     n_obs = np.bincount(source_index, minlength=n)
-    out = []
-    for o in signals:
-        rhs = np.stack([np.bincount(source_index, b[:, i] * o, n) for i in range(5)], -1)
-        out.append(solve_normal_equations(normal.copy(), rhs, n_obs.copy()).errors_uas[:, 2])
-    return np.stack(out, axis=-1)
+    return np.stack([solve_normal_equations(normal.copy(), r, n_obs.copy()).errors_uas[:, 2] for r in rhs], axis=-1)
 
 
 def parallax_response_g(response):

@@ -149,6 +149,37 @@ def test_fitted_errors_of_one_moving_lens_are_the_closed_forms(lensed_source, ph
         assert errors[2] - linear == pytest.approx(quadratic, rel=0.1)
 
 
+def test_closed_form_area_holds_down_to_theta_kappa_near_mu_t_and_overestimates_below():
+    """Sources scattered within 1.5" of a lens (1 M_sun, 100 pc, 30 km/s: theta_E = 9 mas, mu T = 0.32"): the
+    area in which the analytic model's fitted proper motion is >= kappa equals the closed form's C_pm pi theta_kappa^2
+    while theta_kappa >= mu T, and is smaller where theta_kappa << mu T (a passing lens gives a bounded error)."""
+    rng = np.random.default_rng(6)
+    ra0, dec0 = np.radians(80.0), np.radians(20.0)
+    e_alpha, e_delta, l = normal_triad(ra0, dec0)
+    n, radius = 4000, 1.5 * const.ARCSEC
+    u = tangent_offset(l[None], e_alpha[None], e_delta[None], (radius * np.sqrt(rng.uniform(0, 1, n)))[:, None],
+                       rng.uniform(0, 2 * np.pi, n)[:, None])
+    catalog = Catalog("around", np.arange(n), np.arctan2(u[:, 1], u[:, 0]), np.arcsin(u[:, 2]), np.full(n, 1e-6),
+                      np.zeros(n), np.zeros(n))
+    transits = find_transits(ScanningLaw(START, END), catalog.unit_vectors(), START, END)
+    d_l_pc, speed_kms, gm = 100.0, 30.0, const.GM_KM3_S2["sun"]
+    body = FictitiousBody("lens", gm, tuple(d_l_pc * PARSEC_KM * l),
+                          tuple(speed_kms * (np.cos(1.0) * e_alpha + np.sin(1.0) * e_delta)), EPOCH)
+    errors = analytic_errors(catalog.parameters_at(EPOCH), transits.source_index, transits.t_jd, transits.theta_rad,
+                             Deflector("lens", gm, 0.0, body.state), GaiaLikeObserver(default_ephemeris()),
+                             retarded_time=False).errors_uas
+    worst = np.max(np.abs(errors[:, 3:]), axis=1)
+    theta_e2 = 4 * gm / const.C_KMS**2 / (d_l_pc * PARSEC_KM)
+    mu, mission_yr = speed_kms * fs.KMS_IN_PC_PER_YR / d_l_pc, (END - START) / const.DAYS_PER_JULIAN_YEAR
+    ratio = {}
+    for theta_kappa_over_mu_t in (3.0, 1.8, 1.0, 0.3):
+        kappa = theta_e2 * mu / (theta_kappa_over_mu_t * mu * mission_yr) ** 2  # rad/yr
+        closed = fs.PROPER_MOTION_COMPONENT_FACTOR * np.pi * theta_e2 * mu / kappa
+        ratio[theta_kappa_over_mu_t] = np.mean(worst >= kappa / const.UAS) * np.pi * radius**2 / closed
+    assert all(ratio[r] == pytest.approx(1.0, abs=0.2) for r in (3.0, 1.8, 1.0)), ratio
+    assert ratio[0.3] < 0.5, ratio
+
+
 def test_parallax_response_is_largest_near_the_ecliptic(lensed_source):
     *_, response = lensed_source  # ecliptic latitude ~ -3 deg
     assert 0.5 < fs.parallax_response_g(response) < 0.8
