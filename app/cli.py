@@ -259,9 +259,10 @@ def _run_encounter(args):
 
 # Options every run command adds by hand: they are not fields of the run's config.
 RUN_EXCLUDE = ("extra_deflectors", "bodies")
-BODY_HELP = ("a user body, name=..,gm_km3_s2=..,a_au=..[,e=..,i_deg=..,node_deg=..,peri_deg=..,mean_anomaly_deg=..,"
-             "epoch_jd=..,radius_km=..] (heliocentric elements, ecliptic J2000) or name=..,gm_km3_s2=..,spk_path=..,"
-             "spk_target=NAIF; in the generating model only")
+BODY_SPEC_HELP = ("name=..,gm_km3_s2=..,a_au=..[,e=..,i_deg=..,node_deg=..,peri_deg=..,mean_anomaly_deg=..,"
+                  "epoch_jd=..,radius_km=..] (heliocentric elements, ecliptic J2000) or name=..,gm_km3_s2=..,"
+                  "spk_path=..,spk_target=NAIF")
+BODY_HELP = "a user body, " + BODY_SPEC_HELP + "; in the generating model only"
 
 
 def _add_run_io(p, default_out, json_help):
@@ -418,6 +419,34 @@ def _run_cross_section(args):
     print(f"  catalogue fraction      {100 * doc['catalog_fraction']:.4g} % of {doc['n_catalog_sources']} sources")
 
 
+def _run_lens(args):
+    from core.experiment.config import parse_spec, validated_spec
+    from core.experiment.star_lensing import StarLensingConfig, UserStar, run_star_lensing
+
+    fields = model_fields(args, StarLensingConfig, exclude=("star",))
+    if args.star:
+        fields["star"] = validated_spec(UserStar, parse_spec(args.star, UserStar.model_fields, "--star", ("name",)),
+                                        "--star")
+    doc = run_star_lensing(_validated(StarLensingConfig, fields), progress=progress_bar())
+    if args.json:
+        return _print_json(doc)
+    lens, source = doc["lens"], doc["source"]
+    distance = "infinity" if source["distance_pc"] is None else f"{source['distance_pc']:g} pc"
+    print(f"{lens['name']} ({lens['mass_msun']:.4g} M_sun at {lens['distance_pc']:.4g} pc, theta_E "
+          f"{lens['einstein_radius_arcsec']:.4g}\") lensing a source {source['offset_arcsec']:g}\" away at {distance}")
+    if not doc["weak_field"]:
+        print(f"  warning: {doc['closest_component_einstein_radii']:.3g} Einstein radii from a component: GREM's "
+              "weak-field deflection overestimates the major-image shift")
+    shift = doc["point_lens_shift_uas"]
+    print(f"  point-lens shift (barycentric)  east {shift['east']:.4g}  north {shift['north']:.4g} uas")
+    deflection = doc["deflection"]
+    print(f"  deflection over the mission     {deflection['min_uas']:.4g} .. {deflection['max_uas']:.4g} uas "
+          f"(varies by {deflection['variation_uas']:.4g} uas; {source['n_transits']} transits)")
+    print(f"  {'errors':<14}" + "".join(f"{name:>15}" for name in doc["errors"]["analytic"]))
+    for model, errors in doc["errors"].items():
+        print(f"  {model:<14}" + "".join(f"{value:>15.5g}" for value in errors.values()))
+
+
 # --- serve, precompute -------------------------------------------------------------------------------------
 
 def _run_serve(args):
@@ -525,8 +554,7 @@ def build_parser(argv=None):
     p = sub.add_parser("select", help="the minimal set of bodies a model must contain for accuracy E and fraction F")
     add_model_options(p, SelectionConfig, exclude=("bodies",))
     p.add_argument("--body", action="append", default=[], metavar="SPEC",
-                   help="a further candidate name=..,gm_km3_s2=..,a_au=..[,e=..,i_deg=..,node_deg=..,peri_deg=..,"
-                   "mean_anomaly_deg=..,epoch_jd=..,radius_km=..] (repeatable)")
+                   help="a further candidate: " + BODY_SPEC_HELP + " (repeatable)")
     p.add_argument("--json", action="store_true", help="print the selection document")
     p.set_defaults(run=_run_select)
 
@@ -535,10 +563,19 @@ def build_parser(argv=None):
     p = sub.add_parser("cross-section", help="2m/|x_oB| and the fraction of sky and catalogue a body deflects beyond a "
                        "level at least once")
     add_model_options(p, CrossSectionConfig, exclude=("user_body",))
-    p.add_argument("--user-body", default=None, metavar="SPEC", help="instead of --body: name=..,gm_km3_s2=..,"
-                   "a_au=..[,e=..,i_deg=..,node_deg=..,peri_deg=..,mean_anomaly_deg=..,epoch_jd=..,radius_km=..]")
+    p.add_argument("--user-body", default=None, metavar="SPEC", help="instead of --body: " + BODY_SPEC_HELP)
     p.add_argument("--json", action="store_true", help="print the cross-section document")
     p.set_defaults(run=_run_cross_section)
+
+    from core.experiment.star_lensing import StarLensingConfig
+
+    p = sub.add_parser("lens", help="a nearby star lensing one background source: deflection over the mission and "
+                       "the errors it causes (analytic model and fixed-attitude solve)")
+    add_model_options(p, StarLensingConfig, exclude=("star",))
+    p.add_argument("--star", default=None, metavar="SPEC", help="instead of --lens: name=..,ra_deg=..,dec_deg=..,"
+                   "mass_msun=..,distance_pc=..")
+    p.add_argument("--json", action="store_true", help="print the lensing document")
+    p.set_defaults(run=_run_lens)
 
     _add_precompute(sub, argv)
     return parser

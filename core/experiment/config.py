@@ -117,24 +117,7 @@ class ExtraDeflector(BaseModel):
     @classmethod
     def from_spec(cls, spec: str) -> "ExtraDeflector":
         """Parse the CLI form 'mass_mjup=1000,x_au=0,y_au=0,z_au=100'; raise ValueError on bad input."""
-        values = {}
-        for item in str(spec).split(","):
-            key, sep, text = item.partition("=")
-            key = key.strip()
-            if not sep or key not in cls.model_fields:
-                raise ValueError(
-                    f"extra deflector: {item.strip()!r} is not KEY=VALUE with KEY one of {', '.join(cls.model_fields)}"
-                )
-            if key in values:
-                raise ValueError(f"extra deflector: {key} given twice")
-            try:
-                values[key] = float(text)
-            except ValueError:
-                raise ValueError(f"extra deflector: {key} must be a number, got {text.strip()!r}") from None
-        try:
-            return cls(**values)
-        except ValidationError as exc:
-            raise ValueError(f"extra deflector: {describe_errors(exc)}") from None
+        return validated_spec(cls, parse_spec(spec, cls.model_fields, "extra deflector"), "extra deflector")
 
     def to_dict(self) -> dict:
         """Plain JSON-compatible dict of all fields."""
@@ -172,33 +155,45 @@ class BodyMass(BaseModel):
         return self
 
 
-def parse_user_body(spec: str) -> "KeplerianBody | SpkBody":
-    """Parse the CLI form 'name=tiny,gm_km3_s2=1e-6,a_au=2.5' (KeplerianBody) or
-    'name=vesta,gm_km3_s2=17.29,spk_path=vesta.bsp,spk_target=2000004' (SpkBody); ValueError naming the
-    problem."""
-    fields = {**KeplerianBody.model_fields, **SpkBody.model_fields}
+def parse_spec(spec: str, fields, what: str, text_keys=()) -> dict:
+    """The values of a CLI spec 'key=value,key=value' whose keys are among `fields` (numbers, except the
+    `text_keys`); ValueError naming `what` and the problem."""
     values = {}
     for item in str(spec).split(","):
         key, sep, text = (part.strip() for part in item.partition("="))
         if not sep or key not in fields:
-            raise ValueError(f"body: {item.strip()!r} is not KEY=VALUE with KEY one of {', '.join(fields)}")
-        values[key] = text if key in ("name", "spk_path") else _number(key, text)
+            raise ValueError(f"{what}: {item.strip()!r} is not KEY=VALUE with KEY one of {', '.join(fields)}")
+        if key in values:
+            raise ValueError(f"{what}: {key} given twice")
+        if key in text_keys:
+            values[key] = text
+            continue
+        try:
+            values[key] = float(text)
+        except ValueError:
+            raise ValueError(f"{what}: {key} must be a number, got {text!r}") from None
+    return values
+
+
+def validated_spec(model, values: dict, what: str):
+    """`model(**values)`, its ValidationError as one ValueError naming `what` and the fields."""
+    try:
+        return model(**values)
+    except ValidationError as exc:
+        raise ValueError(f"{what}: {describe_errors(exc)}") from None
+
+
+def parse_user_body(spec: str) -> "KeplerianBody | SpkBody":
+    """Parse the CLI form 'name=tiny,gm_km3_s2=1e-6,a_au=2.5' (KeplerianBody) or
+    'name=vesta,gm_km3_s2=17.29,spk_path=vesta.bsp,spk_target=2000004' (SpkBody); ValueError naming the
+    problem."""
+    values = parse_spec(spec, {**KeplerianBody.model_fields, **SpkBody.model_fields}, "body", ("name", "spk_path"))
     model = SpkBody if "spk_path" in values or "spk_target" in values else KeplerianBody
     if "spk_target" in values:
         if not float(values["spk_target"]).is_integer():
             raise ValueError(f"body: spk_target must be an integer NAIF code, got {values['spk_target']}")
         values["spk_target"] = int(values["spk_target"])
-    try:
-        return model(**values)
-    except ValidationError as exc:
-        raise ValueError(f"body: {describe_errors(exc)}") from None
-
-
-def _number(key, text):
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"body: {key} must be a number, got {text!r}") from None
+    return validated_spec(model, values, "body")
 
 
 class KeplerianBody(BodyMass):

@@ -40,7 +40,8 @@ def gaiarel(capsys):
 def test_console_script_lists_every_command():
     result = run("--help")
     assert result.returncode == 0
-    for command in ("limb", "track", "encounter", "solve", "study", "analytic", "compare", "serve", "precompute"):
+    for command in ("limb", "track", "encounter", "solve", "study", "analytic", "compare", "select", "cross-section",
+                    "lens", "serve", "precompute"):
         assert command in result.stdout
 
 

@@ -1,4 +1,4 @@
-"""gaiarel select and gaiarel cross-section, in process through app.cli.main(argv)."""
+"""gaiarel select, gaiarel cross-section and gaiarel lens, in process through app.cli.main(argv)."""
 
 import json
 
@@ -7,6 +7,7 @@ import pytest
 from app.cli import build_parser, main, option_name
 from core.experiment.cross_section import CrossSectionConfig, run_cross_section
 from core.experiment.selection import SelectionConfig
+from core.experiment.star_lensing import StarLensingConfig, UserStar, run_star_lensing
 
 SMALL = ["--sources", "2000", "--catalog", "uniform"]
 
@@ -29,6 +30,7 @@ def _options(command):
 @pytest.mark.parametrize("command, model, renamed", [
     ("select", SelectionConfig, {"bodies": "--body"}),
     ("cross-section", CrossSectionConfig, {}),
+    ("lens", StarLensingConfig, {}),
 ])
 def test_every_config_field_has_its_option(command, model, renamed):
     options = _options(command)
@@ -84,3 +86,26 @@ def test_cross_section_of_a_user_body(gaiarel):
 def test_cross_section_bad_level_exits_2(gaiarel):
     status, _, err = gaiarel("cross-section", "--level-uas", "0")
     assert status == 2 and "--level-uas" in err
+
+
+def test_lens_json_equals_the_core_document_and_a_table_is_printed(gaiarel):
+    args = ["--star", "name=red-dwarf,ra_deg=120,dec_deg=-10,mass_msun=0.3,distance_pc=5", "--offset-arcsec", "2",
+            "--end", "2014-07-01T00:00"]
+    status, out, _ = gaiarel("lens", *args, "--json")
+    assert status == 0
+    core = run_star_lensing(StarLensingConfig(star=UserStar(name="red-dwarf", ra_deg=120.0, dec_deg=-10.0,
+                                                            mass_msun=0.3, distance_pc=5.0),
+                                              offset_arcsec=2.0, end="2014-07-01T00:00"))
+    assert json.loads(out)["errors"] == core["errors"]
+    status, out, _ = gaiarel("lens", *args)
+    assert status == 0 and "red-dwarf (0.3 M_sun at 5 pc" in out and "parallax_uas" in out and "solve" in out
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--star", "ra_deg=10"], "--star"),
+    (["--source-distance-pc", "1"], "--source-distance-pc"),
+    (["--offset-arcsec", "0"], "--offset-arcsec"),
+])
+def test_lens_bad_input_exits_2_naming_the_option(gaiarel, args, option):
+    status, _, err = gaiarel("lens", *args)
+    assert status == 2 and option in err

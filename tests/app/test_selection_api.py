@@ -1,9 +1,11 @@
-"""POST /api/selection and /api/cross-section in process: the documents of the core, and 422s naming the field."""
+"""POST /api/selection, /api/cross-section and /api/star-lensing in process: the documents of the core, and 422s
+naming the field."""
 
 import pytest
 
 from core.experiment.cross_section import CrossSectionConfig, run_cross_section
 from core.experiment.selection import SelectionConfig, run_selection
+from core.experiment.star_lensing import StarLensingConfig, run_star_lensing
 
 SMALL = {"sources": 2000, "catalog": "uniform"}
 
@@ -49,9 +51,18 @@ def test_cross_section_bad_level_is_422(idle_client):
     assert response.status_code == 422 and "level_uas" in response.text
 
 
-def test_openapi_lists_both_routes(idle_client):
+def test_star_lensing_returns_the_core_document(idle_client):
+    body = {"offset_arcsec": 30.0, "source_distance_pc": 500.0, "end": "2015-01-01T00:00"}
+    response = idle_client.post("/api/star-lensing", json=body)
+    assert response.status_code == 200, response.text
+    doc, core = response.json(), run_star_lensing(StarLensingConfig(**body))
+    assert doc["errors"] == core["errors"] and doc["source"]["parallax_mas"] == 2.0
+    assert len(doc["series"]["t_jd"]) == len(doc["series"]["north_uas"]) == 366
+
+
+def test_openapi_lists_the_routes(idle_client):
     paths = idle_client.get("/openapi.json").json()["paths"]
-    assert "/api/selection" in paths and "/api/cross-section" in paths
+    assert {"/api/selection", "/api/cross-section", "/api/star-lensing"} <= set(paths)
 
 
 @pytest.mark.parametrize("path, body, field", [
@@ -60,6 +71,12 @@ def test_openapi_lists_both_routes(idle_client):
     ("/api/selection", {"accuracy_uas": 1e-300, "fraction": 0.1}, "accuracy_uas"),
     ("/api/selection", {"accuracy_uas": 1.0, "fraction": 0.1,
                         "bodies": [{"name": "x", "gm_km3_s2": 1e300, "a_au": 2.0}]}, "gm_km3_s2"),
+    ("/api/selection", {"accuracy_uas": 1.0, "fraction": 0.1,
+                        "bodies": [{"name": "x", "gm_km3_s2": 1.0, "spk_path": "/etc/passwd", "spk_target": 5}]},
+     "spk_path"),
+    ("/api/star-lensing", {"source_distance_pc": 1.0}, "source_distance_pc"),
+    ("/api/star-lensing", {"star": {"ra_deg": 10.0, "dec_deg": 0.0, "mass_msun": -1.0, "distance_pc": 5.0}},
+     "mass_msun"),
 ])
 def test_out_of_range_inputs_are_422_naming_the_field(idle_client, path, body, field):
     response = idle_client.post(path, json=body)

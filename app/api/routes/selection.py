@@ -1,7 +1,7 @@
-"""/api/selection and /api/cross-section: which bodies a relativity model must contain, and a body's cross
-section (as `gaiarel select --json` and `gaiarel cross-section --json`)."""
+"""/api/selection, /api/cross-section and /api/star-lensing: which bodies a relativity model must contain, a
+body's cross section, and a nearby star lensing one source (as `gaiarel select|cross-section|lens --json`)."""
 
-from typing import Literal
+from typing import Any, Literal
 
 from fastapi import APIRouter
 from pydantic import BaseModel, Field
@@ -14,6 +14,7 @@ from core.experiment.config import KeplerianBody
 from core.experiment.cross_section import CrossSectionConfig
 from core.experiment.scenarios import MissionScenario
 from core.experiment.selection import SelectionConfig
+from core.experiment.star_lensing import StarLensingConfig
 from core.vocabulary import CATALOG_NAMES
 
 router = APIRouter(tags=["selection"], responses=PROBLEM_RESPONSES)
@@ -122,3 +123,33 @@ def post_cross_section(config: CrossSectionRequest, settings: SettingsDep) -> di
     """A body's 2 m / |x_oB(t)| over the mission and the fractions of the sky and of a catalogue whose
     deflection exceeds `level_uas` at least once."""
     return service.cross_section(config, settings.max_sources)
+
+
+class LensSeries(BaseModel):
+    t_jd: list[float]
+    east_uas: list[float]
+    north_uas: list[float]
+
+
+class StarLensing(BaseModel):
+    """A star lensing one background source: the deflection over the mission (east and north of the source, uas)
+    and the errors of the five parameters (analytic model and fixed-attitude solve) it causes when left out."""
+
+    config: StarLensingConfig
+    lens: dict[str, Any]
+    source: dict[str, Any]
+    point_lens_shift_uas: dict[str, float]
+    weak_field: bool
+    closest_component_einstein_radii: float
+    deflection: dict[str, float]
+    series: LensSeries
+    errors: dict[Literal["analytic", "solve"], dict[str, float]]
+    timings_s: dict[str, float]
+
+
+@router.post("/star-lensing", response_model=StarLensing, dependencies=[TokenDep], responses=AUTH_RESPONSES)
+def post_star_lensing(config: StarLensingConfig) -> dict:
+    """A shipped lens (alpha-cen) or a user star deflecting a source at `offset_arcsec` and `position_angle_deg`
+    from it at `source_distance_pc`: the deflection over the period and the position, parallax and
+    proper-motion errors of the analytic model and of the solve with the attitude fixed."""
+    return service.star_lensing(config)
