@@ -53,6 +53,8 @@ def main():
     coefficients = fs.count_coefficients(ra, dec, d_s, g, model)
     e = fs.e_percent(fs.expected_counts(coefficients, KAPPA_UAS))
     aggregate = fs.aggregate_proper_motion_percent(coefficients, KAPPA_UAS)
+    theta_e2 = fs.typical_theta_e2_rad2(ra, dec, d_s, model)
+    background = fs.position_with_background_percent(coefficients, theta_e2, KAPPA_UAS)
     valid, weak_field = fs.validity(ra, dec, d_s, g, KAPPA_UAS, mission_yr, model, quadratic_response_q=q)
     t_counts = time.perf_counter() - tick
 
@@ -62,17 +64,19 @@ def main():
     print(f"parallax response g: median {np.median(g):.3f} (range {g.min():.3f} .. {g.max():.3f}); "
           f"quadratic q: median {np.median(q):.3f} yr^2; <M> = {fs.mass_moments_msun()[0]:.3f}, "
           f"<M^2>/<M> = {model.mass_weighted_mean_msun:.3f} M_sun")
-    print("\n| kappa [uas, uas/yr] | E% position | E% parallax | E% proper motion | E% proper motion (all lenses) "
-          "| E% any | valid pos / plx / pm |\n|---|---|---|---|---|---|---|")
+    print("\n| kappa [uas, uas/yr] | E% position | E% position (with background) | E% parallax | E% proper motion "
+          "| E% proper motion (all lenses) | E% any | valid pos / plx / pm |\n|---|---|---|---|---|---|---|---|")
     for i, k in enumerate(KAPPA_UAS):
-        print(f"| {k:.3g} | {e['position'][i]:.3g} | {e['parallax'][i]:.3g} | {e['proper_motion'][i]:.3g} | "
-              f"{aggregate[i]:.3g} | {e['any'][i]:.3g} | {valid['position'][i]:.2f} / {valid['parallax'][i]:.2f} / "
-              f"{valid['proper_motion'][i]:.2f} |")
+        print(f"| {k:.3g} | {e['position'][i]:.3g} | {background[i]:.3g} | {e['parallax'][i]:.3g} | "
+              f"{e['proper_motion'][i]:.3g} | {aggregate[i]:.3g} | {e['any'][i]:.3g} | {valid['position'][i]:.2f} / "
+              f"{valid['parallax'][i]:.2f} / {valid['proper_motion'][i]:.2f} |")
     print(f"(weak field: theta_kappa / theta_E >= {weak_field:.3g} where valid)")
     print("\n| floor E [uas] for F | " + " | ".join(f"{100 * f:g} %" for f in FRACTIONS) + " |\n|---|"
           + "---|" * len(FRACTIONS))
     fine = fs.e_percent(fs.expected_counts(coefficients, FLOOR_KAPPA_UAS))
-    rows = {"any parameter": fine["any"], "position": fine["position"], "parallax": fine["parallax"],
+    rows = {"any parameter": fine["any"], "position": fine["position"],
+            "position (with background)": fs.position_with_background_percent(coefficients, theta_e2, FLOOR_KAPPA_UAS),
+            "parallax": fine["parallax"],
             "proper motion": fine["proper_motion"],
             "proper motion (all lenses)": fs.aggregate_proper_motion_percent(coefficients, FLOOR_KAPPA_UAS)}
     for label, values in rows.items():
@@ -80,7 +84,9 @@ def main():
               + " |")
     a_pos = coefficients["position"] / fs.POSITION_COMPONENT_FACTOR
     print(f"position: N(|shift| >= kappa) = A / kappa^2 with A median {np.median(a_pos):.3g} uas^2 "
-          f"(sqrt {np.sqrt(np.median(a_pos)):.3g} uas), mean {np.mean(a_pos):.3g} uas^2")
+          f"(sqrt {np.sqrt(np.median(a_pos)):.3g} uas), mean {np.mean(a_pos):.3g} uas^2; typical theta_E median "
+          f"{np.sqrt(np.median(theta_e2)) / const.MAS:.3g} mas; background radius "
+          f"{np.degrees(fs.BACKGROUND_RADIUS_RAD):g} deg")
     print(f"\n(transits {t_transits:.1f} s, parallax response {t_response:.1f} s, counts and validity {t_counts:.1f} s, "
           f"total {time.perf_counter() - started:.1f} s)")
 

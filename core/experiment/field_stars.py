@@ -47,7 +47,7 @@ ICRS unless `_gal` (heliocentric Galactic Cartesian, x towards the Galactic cent
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ive
+from scipy.special import erf, ive
 
 from core.experiment.analytic import scan_directions, scan_projected_partials, solve_normal_equations
 from core.physics import constants as const
@@ -81,6 +81,7 @@ GROUPS = ("position", "parallax", "proper_motion")
 MOTION_RATIO = 1.0
 QUADRATIC_RATIO = 3.0
 CHUNK_SOURCES = 8192
+BACKGROUND_RADIUS_RAD = np.radians(1.0)  # lenses out to this separation make the position background
 
 
 @dataclass(frozen=True)
@@ -303,3 +304,34 @@ def aggregate_proper_motion_percent(coefficients, kappa_uas):
     kappa = np.asarray(kappa_uas, dtype=float)
     inside = (2.0 / np.pi) * np.arctan(kappa**2 / np.maximum(a * np.sqrt(2 * kappa**2 + a**2), 1e-300))
     return 100.0 * np.mean(1.0 - inside, axis=0)
+
+
+def typical_theta_e2_rad2(ra_rad, dec_rad, source_distance_pc, model=FieldStarModel()):
+    """theta_E^2 (rad^2, (N,)) of a lens of mass <M^2>/<M>, geometric mean along the line of sight weighted as
+    the position count (rho (1 - x)^2)."""
+    d_s = np.asarray(source_distance_pc, dtype=float)
+    n_dir = galactic_directions(ra_rad, dec_rad)
+    out = np.empty(d_s.size)
+    for lo in range(0, d_s.size, CHUNK_SOURCES):
+        sl = slice(lo, lo + CHUNK_SOURCES)
+        x, d_l, dd, rho, _ = _line_of_sight(model, n_dir[sl], d_s[sl])
+        w = dd * rho * (1 - x) ** 2
+        log_theta_e2 = np.log(4 * GM_SUN_OVER_C2_PC * model.mass_weighted_mean_msun * (1 - x) / d_l)
+        out[sl] = np.exp(np.sum(w * log_theta_e2, axis=1) / np.maximum(np.sum(w, axis=1), 1e-300))
+    return out
+
+
+def position_with_background_percent(coefficients, theta_e2_rad2, kappa_uas, radius_rad=BACKGROUND_RADIUS_RAD):
+    """E%(kappa) (K,) of the position with the summed shift of the weak lenses, not only the strongest one.
+
+    With N(|shift| >= r) = A / r^2 the lenses whose shift lies between theta_E^2 / radius (the farthest counted)
+    and kappa sum to a 2-d Gaussian of variance A ln(kappa radius / theta_E^2) per component (the sum diverges
+    logarithmically: `radius` is a choice). P = 1 - (1 - P_lens)(1 - P_gauss), P_lens = 1 - exp(-N_pos), P_gauss
+    the chance that a Gaussian component is >= kappa: within ~20 % of a Poisson field (tested)."""
+    kappa = np.asarray(kappa_uas, dtype=float)
+    a = (coefficients["position"] / POSITION_COMPONENT_FACTOR)[:, None]
+    log_ratio = np.log(kappa * const.UAS * radius_rad / np.asarray(theta_e2_rad2, dtype=float)[:, None])
+    sigma = np.sqrt(a * np.maximum(log_ratio, 0.0))
+    inside = erf(kappa / np.maximum(sigma * np.sqrt(2.0), 1e-300)) ** 2
+    lens = -np.expm1(-POSITION_COMPONENT_FACTOR * a / kappa**2)
+    return 100.0 * np.mean(1.0 - (1.0 - lens) * inside, axis=0)

@@ -309,6 +309,25 @@ def test_aggregate_proper_motion_law_against_a_poisson_field():
     assert fs.aggregate_proper_motion_percent(coefficients, [100.0]) == pytest.approx(single, rel=0.01)
 
 
+def test_position_background_against_a_poisson_field():
+    """The summed position shift of a Poisson field with N(>= r) = A / r^2 for r >= theta_E^2 / radius."""
+    rng = np.random.default_rng(7)
+    a, r_min, trials = 1.0, 0.05, 10_000
+    owner = np.repeat(np.arange(trials), rng.poisson(a / r_min**2, trials))
+    r = r_min / np.sqrt(rng.uniform(0, 1, owner.size))
+    psi = rng.uniform(0, 2 * np.pi, owner.size)
+    total = np.stack([np.bincount(owner, r * np.cos(psi), trials), np.bincount(owner, r * np.sin(psi), trials)], 1)
+    worst = np.max(np.abs(total), axis=1)
+    kappa = np.array([1.0, 2.0, 3.0, 5.0])
+    coefficients = {"position": np.array([fs.POSITION_COMPONENT_FACTOR * a])}
+    theta_e2 = np.array([r_min * const.UAS * fs.BACKGROUND_RADIUS_RAD])  # so that theta_E^2 / radius = r_min
+    expected = fs.position_with_background_percent(coefficients, theta_e2, kappa)
+    measured = 100 * np.mean(worst[:, None] >= kappa, axis=0)
+    np.testing.assert_allclose(measured, expected, rtol=0.2)
+    lens_only = 100 * -np.expm1(-fs.POSITION_COMPONENT_FACTOR * a / kappa**2)
+    assert np.all(measured[:3] > 1.4 * lens_only[:3])  # the background matters where the strongest lens is weak
+
+
 def test_e_percent_rises_as_kappa_falls_and_the_floor_matches_it():
     """(e) E%(kappa) of a small catalogue falls monotonically with kappa and the floor for F is where E% = 100 F."""
     rng = np.random.default_rng(4)
