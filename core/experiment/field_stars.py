@@ -37,8 +37,13 @@ lens can exceed in several groups). Assumptions (each in docs/noise.md):
    which overestimates the counts of those sources (the counts grow with D_S);
 5. weak field, linear relative motion (theta >> mu_rel T, pi_rel) and, for the parallax, a negligible
    quadratic term (theta >> q mu^2 / (g pi_rel), see `parallax_response`): `validity` reports how much of
-   each count satisfies this; where it fails the closed forms overestimate the proper-motion and position
-   counts (a lens passing within mu T gives a bounded error) and miss the quadratic parallax term.
+   each count satisfies this; where it fails the closed form overestimates the proper-motion count (a lens
+   passing within mu T gives a bounded error: tested; the position is expected to behave alike) and the
+   linear parallax count misses the quadratic term.
+
+The single-lens counts are exact in the tail (E% << 100); `aggregate_proper_motion_percent` sums all lenses for
+the proper motion (a 2-d Cauchy law, exact) and `position_with_background_percent` adds the weak lenses'
+Gaussian core to the position (logarithmically divergent: cut at BACKGROUND_RADIUS_RAD, a choice).
 
 Units are in the names: pc, km/s, M_sun, uas (positions, parallax) and uas/yr (proper motions); directions
 ICRS unless `_gal` (heliocentric Galactic Cartesian, x towards the Galactic centre, z to the north pole).
