@@ -14,9 +14,10 @@ The global parallax zero-point is removed as in stats.json. Then
 * selection: greedy, starting from every candidate left out, the body whose inclusion lowers E%(E) of the
   rest most is added until E%(E) <= 100 F; then every smaller subset is tried (up to MAX_SUBSETS_TRIED), which
   finds a smaller set or proves the greedy one minimal (`minimal_proven`);
-* confirmation: the borderline candidates (E%(E) alone within a factor `borderline_factor` of 100 F) that the
-  global solve can leave out (the ten ephemeris bodies) are refitted with core.experiment.pipeline (the
-  scenario's period and scanning law) at `confirm_sources` sources, and the analytic E%(E) at the same n set beside it.
+* confirmation: each borderline candidate (E%(E) alone within a factor `borderline_factor` of 100 F) is
+  refitted with core.experiment.pipeline (the scenario's period and scanning law) at `confirm_sources` sources,
+  left out of the fitting model (a body outside FULL: added to the generating one), and the analytic E%(E) at
+  the same n is set beside it.
 """
 
 import itertools

@@ -109,6 +109,21 @@ def test_an_analytic_run_is_held_to_the_cost_limits(client):
     assert ["body", "sources"] in [error["loc"] for error in response.json()["errors"]]
     response = client.post("/api/analytic", json={"missing": ["jupiter", "saturn"]})
     assert response.status_code == 422
+    kernel_body = {"name": "vesta", "gm_km3_s2": 17.3, "spk_path": "/tmp/vesta.bsp", "spk_target": 2000004}
+    response = client.post("/api/analytic", json={"missing": [], "bodies": [kernel_body]})
+    assert response.status_code == 422 and "spk_path" in response.text
+
+
+def test_an_analytic_run_of_a_star_lens_sums_its_components(client):
+    body = {"sources": 500, "catalog": "uniform", "missing": ["alpha-cen"], "end": "2014-07-01T00:00"}
+    response = client.post("/api/analytic", json=body)
+    assert response.status_code == 202, response.text
+    run_id = response.json()["id"]
+    final = _follow(client, run_id)[-1]
+    assert final["status"] == "done" and final["name"] == "analytic alpha-cen, 5e2 src", final
+    stats = client.get(f"/api/runs/{run_id}/stats").json()
+    assert stats["deflector"]["name"] == "alpha-cen"
+    assert stats["deflector"]["gm_km3_s2"] == pytest.approx(1.9880 * 1.32712440041e11, rel=1e-3)  # A + B
 
 
 def test_elapsed_time_grows_while_running(client):
