@@ -37,9 +37,9 @@ lens can exceed in several groups). Assumptions (each in docs/noise.md):
    which overestimates the counts of those sources (the counts grow with D_S);
 5. weak field, linear relative motion (theta >> mu_rel T, pi_rel) and, for the parallax, a negligible
    quadratic term (theta >> q mu^2 / (g pi_rel), see `parallax_response`): `validity` reports how much of
-   each count satisfies this; where it fails the closed form overestimates the proper-motion count (a lens
-   passing within mu T gives a bounded error: tested; the position is expected to behave alike) and the
-   linear parallax count misses the quadratic term.
+   each count satisfies this; where it fails the closed forms overestimate the proper-motion and position
+   counts (a lens passing within mu T gives a bounded error: tested) and the linear parallax count misses the
+   quadratic term.
 
 The single-lens counts are exact in the tail (E% << 100); `aggregate_proper_motion_percent` sums all lenses for
 the proper motion (a 2-d Cauchy law, exact) and `position_with_background_percent` adds the weak lenses'
@@ -81,7 +81,8 @@ POSITION_COMPONENT_FACTOR = 0.5 + 1.0 / np.pi
 PARALLAX_FLOOR_MAS = 0.1  # D_S <= 10 kpc
 GROUPS = ("position", "parallax", "proper_motion")
 # `validity`: theta_kappa >= MOTION_RATIO max(mu T, pi_rel) (the fitted proper-motion area around a moving lens
-# is the closed form's within 10 % down to theta_kappa = 0.6 mu T, and falls below it further in: tested), and
+# is the closed form's within 10 % down to theta_kappa = 0.6 mu T, the position's within 3 % down to mu T, and
+# both fall below it further in: tested), and
 # for the parallax a quadratic term at most 1 / QUADRATIC_RATIO of the linear one.
 MOTION_RATIO = 1.0
 QUADRATIC_RATIO = 3.0

@@ -151,8 +151,9 @@ def test_fitted_errors_of_one_moving_lens_are_the_closed_forms(lensed_source, ph
 
 def test_closed_form_area_holds_down_to_theta_kappa_near_mu_t_and_overestimates_below():
     """Sources scattered within 1.5" of a lens (1 M_sun, 100 pc, 30 km/s: theta_E = 9 mas, mu T = 0.32"): the
-    area in which the analytic model's fitted proper motion is >= kappa equals the closed form's C_pm pi theta_kappa^2
-    while theta_kappa >= mu T, and is smaller where theta_kappa << mu T (a passing lens gives a bounded error)."""
+    area in which the analytic model's fitted proper motion (position) is >= kappa equals the closed form's
+    C_pm pi theta_kappa^2 (C_pos pi theta_kappa^2) while theta_kappa >= mu T, and is smaller where
+    theta_kappa << mu T (a passing lens gives a bounded error)."""
     rng = np.random.default_rng(6)
     ra0, dec0 = np.radians(80.0), np.radians(20.0)
     e_alpha, e_delta, l = normal_triad(ra0, dec0)
@@ -177,6 +178,13 @@ def test_closed_form_area_holds_down_to_theta_kappa_near_mu_t_and_overestimates_
         closed = fs.PROPER_MOTION_COMPONENT_FACTOR * np.pi * theta_e2 * mu / kappa
         ratio[theta_kappa_over_mu_t] = np.mean(worst >= kappa / const.UAS) * np.pi * radius**2 / closed
     assert all(ratio[r] == pytest.approx(1.0, abs=0.2) for r in (3.0, 1.8, 1.0)), ratio
+    assert ratio[0.3] < 0.5, ratio
+    shift = np.max(np.abs(errors[:, :2]), axis=1)  # the position, threshold radius theta_E^2 / kappa
+    for theta_kappa_over_mu_t in (3.0, 1.0, 0.3):
+        kappa = theta_e2 / (theta_kappa_over_mu_t * mu * mission_yr)  # rad
+        closed = fs.POSITION_COMPONENT_FACTOR * np.pi * (theta_e2 / kappa) ** 2
+        ratio[theta_kappa_over_mu_t] = np.mean(shift >= kappa / const.UAS) * np.pi * radius**2 / closed
+    assert all(ratio[r] == pytest.approx(1.0, abs=0.2) for r in (3.0, 1.0)), ratio
     assert ratio[0.3] < 0.5, ratio
 
 
