@@ -476,8 +476,8 @@ def _add_precompute(sub, argv):
     p.add_argument("--out", default=str(PACKAGED_STATIC_RUNS_DIR),
                    help="folder replaced by the shipped runs (default: the package's app/data/runs)")
     p.add_argument("--only", type=lambda text: [n.strip() for n in text.split(",") if n.strip()], default=None,
-                   help="comma-separated effects to refit (default: every effect); the fictitious deflector and "
-                   "the analytic Jupiter run are always computed")
+                   help="comma-separated effects to refit (default: every effect, and the shipped minor bodies and "
+                   "star lens added); the fictitious deflector and the analytic Jupiter run are always computed")
     p.add_argument("--start", default=None, help="start of the observations, ISO TDB (default 2014-01-01T00:00)")
     p.add_argument("--end", default=None, help="end of the observations, ISO TDB (default 2019-01-01T00:00)")
     p.add_argument("--seed", type=int, default=0, help="catalogue and primaries seed (default 0)")

@@ -1,7 +1,8 @@
 """`gaiarel precompute`: the shipped study and the analytic Jupiter run, reduced for shipping inside the package.
 
-One `core.experiment.study.run_study` over a uniform catalogue (every truncation of core.experiment.config.EFFECTS plus the fictitious
-1000-Jupiter-mass deflector at (0, 0, 100) au, attitude fitted) and one `core.experiment.analytic.run_analytic` of Jupiter on
+One `core.experiment.study.run_study` over a uniform catalogue (every truncation of core.vocabulary.TRUNCATABLE: the
+effects of FULL left out, and the shipped minor bodies and star lens added to the generating model; plus the
+fictitious 1000-Jupiter-mass deflector at (0, 0, 100) au; attitude fitted) and one `core.experiment.analytic.run_analytic` of Jupiter on
 the same sources (same catalogue, size and seed) are computed in full into a scratch folder, then each run
 folder is reduced to what the dashboard and the API serve:
 
@@ -126,7 +127,7 @@ def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None =
     Returns {"study": study.json document, "analytic": stats.json, "bytes": shipped size, "wall_time_s"}.
     """
     from core.experiment.analytic import run_analytic
-    from core.experiment.config import EFFECTS, AnalyticConfig, StudyConfig
+    from core.experiment.config import TRUNCATABLE, AnalyticConfig, StudyConfig
     from core.experiment.study import run_study
 
     if top < 1:
@@ -135,7 +136,7 @@ def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None =
         raise FieldError("sources", f"must be >= 1, got {sources}")
     optional = {key: value for key, value in (("start", start), ("end", end), ("primary_sources", primary_sources))
                 if value is not None}
-    config = StudyConfig(sources=sources, catalog="uniform", only=list(EFFECTS) if only is None else only,
+    config = StudyConfig(sources=sources, catalog="uniform", only=list(TRUNCATABLE) if only is None else only,
                          extra_deflectors=[FICTITIOUS_DEFLECTOR], seed=seed, **optional)
     analytic_config = AnalyticConfig(sources=sources, catalog="uniform", missing=["jupiter"], seed=seed,
                                      start=config.start, end=config.end)

@@ -19,7 +19,7 @@ from core.products import runfolder
 from core.products.runfolder import SCHEMA_VERSION
 from core.products.skymap import pixel_counts
 from core.products.stats import KAPPA
-from core.vocabulary import EFFECTS, PARAMETERS
+from core.vocabulary import PARAMETERS, TRUNCATABLE
 
 ENTRIES = precomputed_entries(PACKAGED_STATIC_RUNS_DIR)
 SETTINGS = Settings(data_dir="/nonexistent", static_runs_dir=PACKAGED_STATIC_RUNS_DIR)
@@ -111,7 +111,7 @@ def test_the_map_check_holds_for_a_fresh_precompute(small_precompute):
 
 def _default_configs():
     """The configs app.precompute.precompute builds with its defaults (no option given)."""
-    study = StudyConfig(sources=DEFAULT_SOURCES, catalog="uniform", only=list(EFFECTS),
+    study = StudyConfig(sources=DEFAULT_SOURCES, catalog="uniform", only=list(TRUNCATABLE),
                         extra_deflectors=[FICTITIOUS_DEFLECTOR], seed=0)
     analytic = AnalyticConfig(sources=DEFAULT_SOURCES, catalog="uniform", missing=["jupiter"], seed=0,
                               start=study.start, end=study.end)
@@ -133,12 +133,12 @@ def _as_today(model, config: dict) -> dict:
 
 def test_the_shipped_study_has_todays_config_and_every_truncation():
     """The study's config, read with today's StudyConfig, equals that of the defaults, its rows are every effect
-    of core.vocabulary.EFFECTS plus the fictitious deflector, and each row's run holds the RunConfig a separate
+    of core.vocabulary.TRUNCATABLE plus the fictitious deflector, and each row's run holds the RunConfig a separate
     `gaiarel solve` would use."""
     study, _ = _default_configs()
     document = json.loads((PACKAGED_STATIC_RUNS_DIR / STUDY_NAME / "study.json").read_text())
     assert _as_today(StudyConfig, document["config"]) == study.model_dump(mode="json")
-    assert [row["label"] for row in document["rows"]] == [*EFFECTS, "extra-1"]
+    assert [row["label"] for row in document["rows"]] == [*TRUNCATABLE, "extra-1"]
     assert document["kappa"] == list(KAPPA)
     for truncation, row in zip(study.truncations(), document["rows"], strict=True):
         stats = _stats(study_run_id(STUDY_NAME, row["run"]))
