@@ -1,4 +1,4 @@
-"""The asteroid-belt noise floor of docs/selection.md: E%(kappa) of the rank-mass population on the shipped
+"""The asteroid-belt noise floor of docs/noise.md: E%(kappa) of the rank-mass population on the shipped
 bodies' orbits (core.experiment.noise), with every body left out and with the four largest in the model, and
 the accuracy floor for F = 0.1, 1, 10 %.
 

@@ -1,7 +1,7 @@
 """The astrometric noise limit of the asteroid belt: the summed catalogue errors of a population of bodies too
-small to model one by one, as E%(kappa), and the accuracy floor it sets (docs/selection.md, section Noise limit).
+small to model one by one, as E%(kappa), and the accuracy floor it sets (docs/noise.md, section The asteroid belt).
 
-Assumptions (each stated in docs/selection.md):
+Assumptions (each stated in docs/noise.md):
 
 1. Masses: a rank-mass power law GM_k = GM_1 k^-beta, fitted (least squares in log GM against log k) to the
    published GM of the largest bodies (Ceres, Vesta, Pallas, Hygiea: SOURCED_GM_KM3_S2) and extrapolated to
