@@ -12,6 +12,8 @@ import httpx
 IN_PROCESS_HOST = "gaiarel.internal"
 IN_PROCESS_URL = f"http://{IN_PROCESS_HOST}"
 RUNS_PAGE_LIMIT = 1000
+# The selection and the cross section are computed in the request: seconds to minutes.
+COMPUTE_TIMEOUT_S = 900.0
 
 
 class ApiError(Exception):
@@ -96,6 +98,17 @@ class ApiClient:
     async def source(self, run_id: str, source_id: int) -> dict:
         """GET /api/runs/{id}/sources/{source_id}: its parameters, five errors and the run's period."""
         return await self._request("GET", f"/runs/{run_id}/sources/{source_id}")
+
+    async def selection(self, body: dict, token: str = "") -> dict:
+        """POST /api/selection: the ranking of the candidates, the selected set, the greedy steps and the
+        confirmation of the borderline candidates (computed in the request)."""
+        return await self._request("POST", "/selection", json=body, headers=self._auth(token), timeout=COMPUTE_TIMEOUT_S)
+
+    async def cross_section(self, body: dict, token: str = "") -> dict:
+        """POST /api/cross-section: a body's 2 m / d and cap radius over the mission, the sky and catalogue
+        fractions it deflects beyond a level (computed in the request)."""
+        return await self._request("POST", "/cross-section", json=body, headers=self._auth(token),
+                                   timeout=COMPUTE_TIMEOUT_S)
 
     async def studies(self) -> list[dict]:
         """GET /api/studies: every study (without tables)."""

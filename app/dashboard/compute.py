@@ -418,3 +418,130 @@ def nearest_row(columns: dict, ra_deg: float, dec_deg: float) -> tuple[int, floa
     cos_sep = np.sin(dec) * np.sin(dec0) + np.cos(dec) * np.cos(dec0) * np.cos(ra - ra0)
     best = int(np.argmax(cos_sep))
     return best, float(np.degrees(np.arccos(np.clip(cos_sep[best], -1.0, 1.0))) * 3600.0)
+
+
+# Which bodies (POST /api/selection) and a body's cross section (POST /api/cross-section).
+SELECTED, LEFT_OUT = "in the model", "left out"
+NO_BODY_IN_THE_MODEL = "all left out"
+UNIX_EPOCH_JD = 2440587.5
+MS_PER_DAY = 86_400_000.0
+
+
+def percent_text(percent: float) -> str:
+    """A percentage with 3 significant digits: 0.0840 -> '0.084 %', 0 -> '0 %'."""
+    return f"{percent:.3g} %"
+
+
+def accuracy_text(doc: dict) -> str:
+    """'E%(1 µas)': E% at the selection's required accuracy."""
+    return f"E%({doc['accuracy_uas']:g} µas)"
+
+
+def ranking_rows(doc: dict) -> dict:
+    """The ranking table of a selection document: one row per candidate, largest E%(E) first, with whether the
+    selected set contains it."""
+    selected = set(doc["selected"])
+    ranking = doc["ranking"]
+    return {"model": [SELECTED if row["name"] in selected else LEFT_OUT for row in ranking],
+            "body": [row["name"] for row in ranking],
+            "gm_km3_s2": [row["gm_km3_s2"] for row in ranking],
+            "E_percent": [row["E_percent"] for row in ranking],
+            "max_abs_error_uas": [row["max_abs_error_uas"] for row in ranking],
+            "borderline": ["borderline" if row["borderline"] else "" for row in ranking]}
+
+
+def step_rows(doc: dict) -> dict:
+    """The greedy steps: {"step": 'all left out', '+ sun', ..., "E_percent_left", "within_limit"}: E%(E) of
+    the bodies still left out after each body is put into the model."""
+    steps = doc["steps"]
+    return {"step": [NO_BODY_IN_THE_MODEL if s["added"] is None else f"+ {s['added']}" for s in steps],
+            "E_percent_left": [s["E_percent_left"] for s in steps],
+            "within_limit": [s["E_percent_left"] <= doc["limit_percent"] for s in steps]}
+
+
+def confirmation_rows(doc: dict) -> dict:
+    """The borderline candidates refitted with the global solve: analytic and solve E%(E) at the same n."""
+    rows = doc["confirmation"]
+    return {"body": [row["name"] for row in rows], "sources": [row["n_sources"] for row in rows],
+            "analytic_E_percent": [row["analytic_E_percent"] for row in rows],
+            "solve_E_percent": [row["solve_E_percent"] for row in rows],
+            "agree": ["yes" if row["agree"] else "NO" for row in rows]}
+
+
+def period_text(scenario: dict) -> str:
+    """'2014-01-01 .. 2019-01-01' of a scenario document."""
+    return f"{scenario['start'][:10]} .. {scenario['end'][:10]}"
+
+
+def selection_summary(doc: dict) -> str:
+    """The selected set in words: the bodies, whether the set is proven minimal, E%(E) of the rest against the
+    limit 100 F, and what it was computed on."""
+    selected, left_out, config = doc["selected"], doc["left_out"], doc["config"]
+    e_text, limit = accuracy_text(doc), percent_text(doc["limit_percent"])
+    if selected:
+        head = f"### The model must contain: **{', '.join(selected)}**"
+    else:
+        head = "### No candidate is needed: every one can be left out"
+    proof = ("proven minimal: no smaller set of the candidates keeps within the limit" if doc["minimal_proven"] else
+             "the greedy set, **not proven minimal** (too many smaller subsets to try)")
+    greedy = [s["added"] for s in doc["steps"] if s["added"]]
+    if set(greedy) != set(selected):
+        proof += f"; smaller than the greedy set of the steps ({', '.join(greedy)})"
+    rest = f"with {', '.join(left_out)} left out" if left_out else "with nothing left out"
+    zero_point = "parallax zero-point removed" if doc["parallax_zero_point_removed"] else "parallax zero-point kept"
+    return (f"{head}\n\n{proof}.\n\n{rest}: {e_text} = **{percent_text(doc['E_percent_left'])}** of the sources, "
+            f"limit 100·F = {limit} (F = {doc['fraction']:g}).\n\n{doc['n_sources']} sources ({config['catalog']}), "
+            f"{doc['n_observations']} AL observations, {config['scenario']} mission ({period_text(doc['scenario'])}); "
+            f"{zero_point}; computed in {doc['timings_s']['total']:.1f} s.")
+
+
+def confirmation_text(doc: dict) -> str:
+    """What the confirmation of the borderline candidates did (and did not) check."""
+    config, borderline = doc["config"], [row["name"] for row in doc["ranking"] if row["borderline"]]
+    if not borderline:
+        text = (f"No borderline candidate (none has {accuracy_text(doc)} within a factor "
+                f"{config['borderline_factor']:g} of 100·F).")
+    elif not config["confirm_sources"]:
+        text = (f"Borderline: {', '.join(borderline)}; not refitted with the global solve (confirm sources = 0).")
+    else:
+        text = (f"Borderline: {', '.join(borderline)}, refitted with the global solve (attitude fitted, frame "
+                f"removed) at {config['confirm_sources']} sources; 'agree': both on the same side of 100·F.")
+    return text + (f"\n\n{doc['confirmation_note']}" if doc.get("confirmation_note") else "")
+
+
+def jd_to_unix_ms(t_jd) -> np.ndarray:
+    """TDB Julian dates -> ms since 1970-01-01 for a datetime axis (TDB - UTC, ~69 s, is far below its ticks)."""
+    return (np.asarray(t_jd, dtype=np.float64) - UNIX_EPOCH_JD) * MS_PER_DAY
+
+
+def padded_range(values, pad: float = 0.08) -> dict:
+    """{"start", "end"} of a linear axis holding `values` with a margin of `pad` of their span (or of their
+    size, when constant) on both sides."""
+    values = np.asarray(values, dtype=np.float64)
+    low, high = float(values.min()), float(values.max())
+    margin = pad * ((high - low) or abs(high) or 1.0)
+    return {"start": low - margin, "end": high + margin}
+
+
+def iso_date(t_jd: float) -> str:
+    """'2014-01-01' of a TDB Julian date."""
+    return str(np.datetime64(int(round(float(jd_to_unix_ms(t_jd)))), "ms").astype("datetime64[D]"))
+
+
+def cross_section_summary(doc: dict) -> str:
+    """How much of the sky and of the catalogue the body deflects beyond the level at least once, in words."""
+    config = doc["config"]
+    affected = round(doc["catalog_fraction"] * doc["n_catalog_sources"])
+    resolution = (f"HEALPix nside {doc['nside']}, {doc['n_nodes']} time nodes" if doc["resolved"] else
+                  "**not resolved**: the caps are too small for the grid, the swept-band estimate is the better "
+                  "figure (an upper bound)")
+    return (f"### {doc['body']}: deflection ≥ {doc['level_uas']:g} µas at least once over "
+            f"{iso_date(doc['t_start_jd'])} .. {iso_date(doc['t_end_jd'])}\n\n"
+            f"- **sky**: {percent_text(100 * doc['sky_fraction'])} ({resolution})\n"
+            f"- **swept-band estimate**: {percent_text(100 * doc['band_estimate_fraction'])} (an upper bound: "
+            "retrograde loops are counted twice)\n"
+            f"- **catalogue**: {percent_text(100 * doc['catalog_fraction'])}, {affected} of {doc['n_catalog_sources']} "
+            f"{config['catalog']} sources\n\n"
+            f"GM = {doc['gm_km3_s2']:.4g} km³/s²; 2 m / d from {doc['two_m_over_d_uas']['min']:.3g} to "
+            f"{doc['two_m_over_d_uas']['max']:.3g} µas; cap radius ψ_L from {doc['cap_radius_deg']['min']:.3g}° to "
+            f"{doc['cap_radius_deg']['max']:.3g}°.")

@@ -7,9 +7,11 @@ its plots are greyed and a busy note shows, and an answer superseded by a newer 
 Every page's inputs are mirrored in the URL query (`pn.state.location.sync`), so a view can be shared.
 """
 
+import ast
 import asyncio
 import datetime as dt
 import json
+import time
 
 import numpy as np
 import panel as pn
@@ -17,15 +19,19 @@ import param
 
 from app.dashboard import compute, plots
 from app.dashboard.collect import ApiClient, ApiError, download_links
-from core.experiment.config import AnalyticConfig, ExtraDeflector, RunConfig
+from app.dashboard.forms import ConfigForm
+from app.dashboard.forms import css as _css
+from core.experiment.config import AnalyticConfig, RunConfig
+from core.experiment.cross_section import CrossSectionConfig
+from core.experiment.selection import SelectionConfig
 from core.products.compare import convergence_line
-from core.vocabulary import CATALOG_NAMES, DEFAULT_BODIES, EFFECTS, PARAMETERS
+from core.vocabulary import CATALOG_NAMES, DEFAULT_BODIES, PARAMETERS
 
 pn.extension(notifications=False)
 
 RUNS_POLL_MS = 1000
 ACTIVE = ("queued", "running")
-TABS = ("track", "encounter", "runs", "results", "effects")
+TABS = ("track", "encounter", "runs", "results", "effects", "bodies")
 NO_ACTIVE_RUNS = "No active runs."
 AUTO = "auto"
 # Sources listed for a selected pixel or box (the errors table is paged).
@@ -41,11 +47,6 @@ HELP = {
                   "computed unless the run keeps it (keep_parallax_zero_point). 'raw' values keep it.",
     "floor": "Numerical floor: the solver's noise level (the run's tolerance); values below it are not signal.",
 }
-
-
-def _css(name):
-    """The CSS class the browser tests find a widget or pane by."""
-    return [f"gaiarel-{name}"]
 
 
 def _error_alert(name):
@@ -156,12 +157,17 @@ class Session:
 BUSY_STYLE, IDLE_STYLE = {"opacity": "0.35", "transition": "opacity 0.2s"}, {"opacity": "1"}
 
 
-def _query_value(text: str):
-    """A URL query value as Panel's location sync writes it: JSON (numbers, lists), else the plain string."""
-    try:
-        return json.loads(text)
-    except ValueError:
+def _query_value(text: str, parameter: param.Parameter):
+    """A URL query value as Panel's location sync writes it: JSON (numbers, lists) or, once Panel has rewritten
+    the query, a Python literal (['a', 'b']), else the plain string; for a text parameter always the string."""
+    if isinstance(parameter, param.String):
         return text
+    for parse in (json.loads, ast.literal_eval):
+        try:
+            return parse(text)
+        except (ValueError, SyntaxError):
+            pass
+    return text
 
 
 def sync_url(component: param.Parameterized, mapping: dict[str, str]) -> None:
@@ -170,7 +176,8 @@ def sync_url(component: param.Parameterized, mapping: dict[str, str]) -> None:
     The values in the session's own request are applied first, so that the page starts in the shared state
     before any default is chosen; then `pn.state.location.sync` keeps the address bar up to date."""
     args = pn.state.session_args or {}
-    initial = {name: _query_value(args[query][0].decode()) for name, query in mapping.items() if query in args}
+    initial = {name: _query_value(args[query][0].decode(), component.param[name]) for name, query in mapping.items()
+               if query in args}
     if initial:
         component.param.update(**initial)
     if pn.state.location is not None:
@@ -365,32 +372,13 @@ class RunList(Session, param.Parameterized):
         return next((run for run in self.runs if run["id"] == run_id), None)
 
 
-def _field_widget(name, field, prefix, choices=None):
-    """A widget for one pydantic field: its default, its description as the help tooltip."""
-    default = field.get_default(call_default_factory=True)
-    common = {"label": compute.field_label(name), "description": field.description or None,
-              "css_classes": _css(f"{prefix}-{name.replace('_', '-')}"), "width": 240}
-    annotation = field.annotation
-    if choices is not None:
-        return pn.widgets.MultiChoice(value=list(default), options=list(choices), **common)
-    if annotation is bool:  # a checkbox has no description: layout() adds a tooltip icon
-        common.pop("description")
-        return pn.widgets.Checkbox(value=bool(default), **common)
-    literal = getattr(annotation, "__args__", None)
-    if literal and all(isinstance(option, str) for option in literal) and annotation is not str:
-        return pn.widgets.Select(value=default, options=list(literal), **common)
-    if annotation is int:
-        return pn.widgets.IntInput(value=default, **common)
-    if annotation is float:
-        return pn.widgets.FloatInput(value=default, **common)
-    return pn.widgets.TextInput(value="" if default is None else str(default), **common)
-
-
 class RunForm:
     """A run to launch: every field of `gaiarel solve` (POST /api/runs) or of `gaiarel analytic`
-    (POST /api/analytic), generated from RunConfig / AnalyticConfig; 422 problems are shown with the form."""
+    (POST /api/analytic), generated from RunConfig / AnalyticConfig (`forms.ConfigForm`: the missing effects
+    are the choices of the model's schema); 422 problems are shown with the form."""
 
     KINDS = {"solve": RunConfig, "analytic": AnalyticConfig}
+    PREFIXES = {"solve": "form", "analytic": "analytic"}
 
     def __init__(self, client: ApiClient, token_required: bool = False):
         self.client, self.token_required = client, token_required
@@ -399,56 +387,23 @@ class RunForm:
                                          css_classes=_css("form-name"), width=240,
                                          description="a readable name for the run list")
         self.token = pn.widgets.PasswordInput(label="API token", css_classes=_css("form-token"), width=240)
-        self.fields = {kind: self._fields(model, "form" if kind == "solve" else "analytic")
-                       for kind, model in self.KINDS.items()}
+        self.forms = {kind: self._form(model, self.PREFIXES[kind]) for kind, model in self.KINDS.items()}
+        self.fields = {kind: form.widgets for kind, form in self.forms.items()}
         self.message = pn.pane.Alert("", visible=False, css_classes=_css("run-message"))
         self.launch = pn.widgets.Button(label="Launch run", color="primary", css_classes=_css("launch"))
         self.launch.on_click(self.submit)
-        self.layouts = {kind: [self._with_help(name, widget, self.KINDS[kind]) for name, widget in fields.items()]
-                        for kind, fields in self.fields.items()}
-        self.body_column = pn.Column(*self.layouts["solve"])
-        self.kind.param.watch(lambda event: setattr(self.body_column, "objects", self.layouts[event.new]), "value")
+        self.body_column = pn.Column(*self.forms["solve"].layout())
+        self.kind.param.watch(lambda event: setattr(self.body_column, "objects", self.forms[event.new].layout()),
+                              "value")
 
     @staticmethod
-    def _with_help(name, widget, model):
-        if isinstance(widget, pn.widgets.Checkbox):
-            return pn.Row(widget, pn.widgets.TooltipIcon(value=model.model_fields[name].description or name))
-        return widget
-
-    @staticmethod
-    def _fields(model, prefix) -> dict:
-        widgets = {}
-        for name, field in model.model_fields.items():
-            if name == "model":
-                continue
-            if name == "catalog":
-                widgets[name] = pn.widgets.Select(label="catalog", value=field.default, options=list(CATALOG_NAMES),
-                                                  description=field.description, css_classes=_css(f"{prefix}-catalog"),
-                                                  width=240)
-            elif name == "missing":
-                choices = EFFECTS if model is RunConfig else DEFAULT_BODIES
-                widgets[name] = _field_widget(name, field, prefix, choices=choices)
-            elif name == "extra_deflectors":
-                widgets[name] = pn.widgets.TextInput(label="extra deflector", placeholder="mass_mjup=1000,x_au=0,y_au=0,z_au=100",
-                                                     description="an extra body in the generating model only",
-                                                     css_classes=_css(f"{prefix}-extra-deflector"), width=240)
-            else:
-                widgets[name] = _field_widget(name, field, prefix)
-        if model is RunConfig:
-            widgets["sources"].value = 1000
-        return widgets
+    def _form(model, prefix) -> ConfigForm:
+        return ConfigForm(model, prefix, defaults={"sources": 1000} if model is RunConfig else None,
+                          choices={"catalog": CATALOG_NAMES}, skip=("model",))
 
     def body(self) -> dict:
-        """The POST body of the chosen kind; raises ValueError for an unreadable extra-deflector spec."""
-        body = {}
-        for name, widget in self.fields[self.kind.value].items():
-            value = widget.value
-            if name == "extra_deflectors":
-                spec = value.strip()
-                value = [ExtraDeflector.from_spec(spec).to_dict()] if spec else []
-            elif isinstance(widget, pn.widgets.TextInput) and name not in ("start", "end", "catalog"):
-                value = None if not value.strip() else float(value)  # optional numbers, e.g. knot_seconds
-            body[name] = value
+        """The POST body of the chosen kind; raises ValueError for an unreadable extra deflector or user body."""
+        body = self.forms[self.kind.value].body()
         if self.name.value.strip():
             body["name"] = self.name.value.strip()
         return body
@@ -871,6 +826,168 @@ class EffectsPage(Session, param.Parameterized):
                          pn.Row(_bokeh(self.boxplot.figure)), sizing_mode="stretch_width")
 
 
+BODIES_TEXT = """### Which bodies must a relativity model contain?
+
+For a required accuracy **E** (µas; µas/yr for proper motions) and an allowed fraction **F** of the sources,
+the selection finds the smallest set of candidate bodies the fitting model must contain so that at most a
+fraction F of the sources have an error ≥ E in one of the five parameters, from the errors the bodies left out
+cause together (analytic model, parallax zero-point removed). The **ranking** gives each body's E%(E) alone;
+the **greedy steps** put into the model, one at a time, the body whose inclusion lowers E%(E) of the rest most,
+until it is within 100·F. Borderline bodies can be refitted with the global solve (**confirm sources** > 0).
+The selection is computed while you wait: seconds for a few thousand sources, minutes for 20,000."""
+
+CROSS_SECTION_TEXT = """### Cross section of one body
+
+Where on the sky the body's deflection reaches a level L at least once over the mission: inside a cap of
+radius ψ_L = 2 arctan(2 m / (L d)) around the body, d its distance. The sky and catalogue fractions are the
+union of the caps along the body's path."""
+
+
+TABLE_HEADER_PX, TABLE_ROW_PX = 30, 26
+
+
+class ComputeSection(Session, param.Parameterized):
+    """A form generated from a config model (`forms.ConfigForm`) whose answer the API computes in the request
+    (seconds to minutes): awaited off the event loop with the button disabled, the plots greyed and the elapsed
+    time shown; the API's problems (422 naming the field) in the error alert; the answer drawn by `_draw`.
+    `shown` is mirrored in the URL, so that a shared URL computes the same answer when it opens."""
+
+    shown = param.Boolean(False, doc="whether the section shows an answer (a shared URL computes it on open)")
+
+    MODEL, PREFIX, TITLE, BUTTON, DEFAULTS = None, "", "", "", {}
+
+    def __init__(self, client: ApiClient, token_required: bool = False, **params):
+        super().__init__(**params)
+        self._bind()
+        self.client = client
+        self.form = ConfigForm(self.MODEL, self.PREFIX, defaults=self.DEFAULTS, choices={"catalog": CATALOG_NAMES})
+        self.token = pn.widgets.PasswordInput(label="API token", css_classes=_css(f"{self.PREFIX}-token"), width=240,
+                                              visible=token_required)
+        self.button = pn.widgets.Button(label=self.BUTTON, button_type="primary", css_classes=_css(f"{self.PREFIX}-submit"))
+        self.button.on_click(self.submit)
+        self.alert = _error_alert(f"{self.PREFIX}-error")
+        self.answer = pn.Column(visible=True, sizing_mode="stretch_width")
+        self.panes = []
+
+    def sync_url(self):
+        """Every field as <prefix>_<field> in the URL, and <prefix>_shown."""
+        for name, widget in self.form.widgets.items():
+            sync_url(widget, {"value": f"{self.PREFIX}_{name}"})
+        sync_url(self, {"shown": f"{self.PREFIX}_shown"})
+
+    async def submit(self, event=None):
+        """POST the form's body; draw the answer, or show why there is none."""
+        try:
+            body = self.form.body()
+        except ValueError as exc:
+            return _show(self.alert, f"**Input not readable**: {exc}")
+        token = await self._begin(self.panes)
+        ticker = asyncio.ensure_future(self._count_seconds(token))
+        try:
+            doc = await self._request(body)
+        except ApiError as exc:
+            return await self._end(token, self.panes, _show, self.alert, f"**Not computed** ({exc.status}):\n\n{exc}")
+        finally:
+            ticker.cancel()
+        await self._end(token, self.panes, self._show_answer, doc)
+
+    async def _count_seconds(self, token: int):
+        started = time.monotonic()
+        while not self._stale(token):
+            await asyncio.sleep(1.0)
+            self.busy_note.object = f"⏳ *computing… {time.monotonic() - started:.0f} s*"
+
+    def _set_busy(self, panes, busy: bool):
+        super()._set_busy(panes, busy)
+        self.button.disabled = busy
+        self.busy_note.object = "⏳ *computing…*"
+
+    def _show_answer(self, doc: dict):
+        _show(self.alert, "")
+        self._draw(doc)
+        self.answer.visible = self.shown = True
+
+    def _layout(self):
+        """The form on the left; the alert, the busy note, the summary and the answer (shown once there is
+        one) on the right."""
+        controls = pn.Column(f"#### {self.TITLE}", *self.form.layout(), self.token, self.button, width=270,
+                             css_classes=_css(f"{self.PREFIX}-form"))
+        return pn.Row(controls, pn.Column(self.alert, self.busy_note, self.summary, self.answer,
+                                          sizing_mode="stretch_width"), sizing_mode="stretch_width")
+
+
+class SelectionSection(ComputeSection):
+    """Which bodies a model must contain (POST /api/selection): the ranking table with the selected set marked,
+    the greedy steps against the limit 100 F and the global-solve confirmation of the borderline bodies."""
+
+    MODEL, PREFIX, TITLE, BUTTON = SelectionConfig, "select", "Selection", "Select bodies"
+    DEFAULTS = {"accuracy_uas": 1.0, "fraction": 0.01, "sources": 2000}
+
+    def __init__(self, client: ApiClient, token_required: bool = False, **params):
+        super().__init__(client, token_required, **params)
+        self.summary = pn.pane.Markdown("Set E and F and press **Select bodies**.", css_classes=_css("select-summary"))
+        self.ranking_table, self.ranking = plots.ranking_table()
+        self.steps = plots.SelectionStepsPlot()
+        self.confirmation_table, self.confirmation = plots.confirmation_table()
+        self.confirmation_text = pn.pane.Markdown("", css_classes=_css("select-confirmation-text"))
+        self.panes = [_bokeh(self.ranking_table, "select-ranking"), _bokeh(self.steps.figure, "select-steps"),
+                      _bokeh(self.confirmation_table, "select-confirmation")]
+        self.answer.visible = True  # a table first laid out while hidden shows no rows (SlickGrid)
+
+    async def _request(self, body: dict) -> dict:
+        return await self.client.selection(body, token=self.token.value)
+
+    def _draw(self, doc: dict):
+        self.summary.object = compute.selection_summary(doc)
+        self.ranking.data = compute.ranking_rows(doc)
+        self.ranking_table.height = TABLE_HEADER_PX + TABLE_ROW_PX * len(doc["ranking"])
+        for column in self.ranking_table.columns:
+            if column.field == "E_percent":
+                column.title = f"{compute.accuracy_text(doc)} alone [%]"
+        self.steps.update(doc)
+        self.confirmation.data = compute.confirmation_rows(doc)
+        self.confirmation_text.object = compute.confirmation_text(doc)
+        self.confirmation_table.height = TABLE_HEADER_PX + TABLE_ROW_PX * max(1, len(doc["confirmation"]))
+
+    def panel(self):
+        ranking, steps, confirmation = self.panes
+        self.answer.objects = ["#### Ranking: each body alone", pn.Row(ranking), "#### Greedy steps", pn.Row(steps),
+                               "#### Confirmation with the global solve", self.confirmation_text, pn.Row(confirmation)]
+        return self._layout()
+
+
+class CrossSectionSection(ComputeSection):
+    """One body's cross section (POST /api/cross-section): 2 m / d and the cap radius against the date, and the
+    fractions of the sky and of the catalogue deflected beyond the level at least once."""
+
+    MODEL, PREFIX, TITLE, BUTTON = CrossSectionConfig, "cross", "Cross section", "Compute cross section"
+    DEFAULTS = {"level_uas": 10.0}
+
+    def __init__(self, client: ApiClient, token_required: bool = False, **params):
+        super().__init__(client, token_required, **params)
+        self.summary = pn.pane.Markdown("Choose a body and a level and press **Compute cross section**.",
+                                        css_classes=_css("cross-summary"))
+        self.plots = plots.CrossSectionPlots()
+        self.panes = [_bokeh(self.plots.deflection, "cross-deflection"), _bokeh(self.plots.cap, "cross-cap")]
+
+    async def _request(self, body: dict) -> dict:
+        return await self.client.cross_section(body, token=self.token.value)
+
+    def _draw(self, doc: dict):
+        self.summary.object = compute.cross_section_summary(doc)
+        self.plots.update(doc)
+
+    def panel(self):
+        self.answer.objects = [pn.Row(*self.panes)]
+        return self._layout()
+
+
+def bodies_page(selection: SelectionSection, cross_section: CrossSectionSection) -> pn.viewable.Viewable:
+    """The 'Which bodies' tab: the selection, then one body's cross section."""
+    return pn.Column(pn.pane.Markdown(BODIES_TEXT, width=900), selection.panel(),
+                     pn.pane.Markdown(CROSS_SECTION_TEXT, width=900), cross_section.panel(), sizing_mode="stretch_width")
+
+
 class Navigation(param.Parameterized):
     """The open tab, by name, mirrored in the URL (?tab=results)."""
 
@@ -878,7 +995,7 @@ class Navigation(param.Parameterized):
 
 
 def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Viewable:
-    """One session's dashboard: the five pages in tabs, the run list polled every RUNS_POLL_MS."""
+    """One session's dashboard: the six pages in tabs, the run list polled every RUNS_POLL_MS."""
     run_list = RunList(client)
     track, encounter = TrackPage(client), EncounterPage(client)
     runs = RunsPage(client, run_list, RunForm(client, token_required))
@@ -894,7 +1011,9 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
 
     results = ResultsPage(client, run_list, open_track=open_track)
     effects = EffectsPage(client)
-    tabs.extend([("Results", results.panel()), ("Which effects matter", effects.panel())])
+    selection, cross_section = SelectionSection(client, token_required), CrossSectionSection(client, token_required)
+    tabs.extend([("Results", results.panel()), ("Which effects matter", effects.panel()),
+                 ("Which bodies", bodies_page(selection, cross_section))])
     tabs.param.watch(lambda event: setattr(navigation, "tab", TABS[event.new]), "active")
     navigation.param.watch(lambda event: setattr(tabs, "active", TABS.index(event.new)), "tab")
 
@@ -902,6 +1021,8 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
     sync_url(results, {name: name for name in ResultsPage.INPUTS})
     sync_url(track, {name: f"track_{name}" for name in TrackPage.INPUTS})
     sync_url(encounter, {name: f"encounter_{name}" for name in (*EncounterPage.INPUTS, "zoom_days")})
+    selection.sync_url()  # select_<field>, cross_<field>; select_shown=true computes on open
+    cross_section.sync_url()
 
     async def start():  # in turn, so that no two large document patches are in flight at once
         tabs.active = TABS.index(navigation.tab)
@@ -909,6 +1030,9 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
         await encounter.refresh()
         await run_list.poll()
         await effects.load()
+        for section in (selection, cross_section):
+            if section.shown:
+                await section.submit()
         pn.state.add_periodic_callback(run_list.schedule_poll, period=RUNS_POLL_MS)
 
     pn.state.onload(start)

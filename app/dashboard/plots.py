@@ -8,6 +8,8 @@ red; bodies from a fixed categorical palette; sky maps on a diverging palette sy
 sit outside the data (below the frame).
 """
 
+import math
+
 import colorcet
 import numpy as np
 from bokeh.events import SelectionGeometry, Tap
@@ -28,6 +30,7 @@ from bokeh.models import (
     LinearColorMapper,
     NumberFormatter,
     Range1d,
+    ScientificFormatter,
     TableColumn,
     TapTool,
     VeeHead,
@@ -406,19 +409,23 @@ LINK_TEMPLATE = '<% if (value) { %><a href="<%= value %>" target="_self">open</a
 
 
 def data_table(columns: dict, widths: dict | None = None, links=(), number_format="0.0000", height=260,
-               width=760, **kwargs) -> tuple[DataTable, ColumnDataSource]:
-    """A Bokeh DataTable of `columns` ({name: values}); columns in `links` render their value as a link."""
-    widths = widths or {}
+               width=760, titles: dict | None = None, formatters: dict | None = None,
+               **kwargs) -> tuple[DataTable, ColumnDataSource]:
+    """A Bokeh DataTable of `columns` ({name: values}); columns in `links` render their value as a link,
+    `titles` and `formatters` replace a column's name and its formatter (by default from its first value)."""
+    widths, titles, formatters = widths or {}, titles or {}, formatters or {}
     source = ColumnDataSource(columns)
     table_columns = []
     for name, values in columns.items():
-        if name in links:
+        if name in formatters:
+            formatter = formatters[name]
+        elif name in links:
             formatter = HTMLTemplateFormatter(template=LINK_TEMPLATE)
         elif len(values) and isinstance(values[0], float | np.floating):
             formatter = NumberFormatter(format=number_format)
         else:
             formatter = None
-        spec = {"field": name, "title": name, "width": widths.get(name, 90)}
+        spec = {"field": name, "title": titles.get(name, name), "width": widths.get(name, 90)}
         table_columns.append(TableColumn(**spec, formatter=formatter) if formatter else TableColumn(**spec))
     return DataTable(source=source, columns=table_columns, width=width, height=height, index_position=None,
                      reorderable=False, **kwargs), source
@@ -437,3 +444,107 @@ def source_table() -> tuple[DataTable, ColumnDataSource]:
     columns.insert(0, TableColumn(field="source_id", title="source_id", width=90))
     return DataTable(source=source, columns=columns, width=760, height=220, index_position=None,
                      reorderable=False), source
+
+
+# Which bodies: the selected set in the ranking table, the greedy steps, the cross section over time.
+SELECTED_TEMPLATE = (f'<% if (value === "{compute.SELECTED}") {{ %><b style="color:#1a7f37">✔ {compute.SELECTED}</b>'
+                     f'<% }} else {{ %><span style="color:#777">{compute.LEFT_OUT}</span><% }} %>')
+WITHIN_COLOUR, ABOVE_COLOUR, LIMIT_COLOUR = "#4c9a5a", "#dd8452", "#d62728"
+
+
+def _scientific(precision=3):
+    return ScientificFormatter(precision=precision, nan_format="")
+
+
+def ranking_table() -> tuple[DataTable, ColumnDataSource]:
+    """The candidates by E%(E) alone (compute.ranking_rows), the selected set marked in the first column."""
+    columns = {"model": [], "body": [], "gm_km3_s2": [], "E_percent": [], "max_abs_error_uas": [], "borderline": []}
+    return data_table(columns, height=56, width=680,
+                      titles={"model": "model", "gm_km3_s2": "GM [km³/s²]", "E_percent": "E%(E) alone [%]",
+                              "max_abs_error_uas": "max |error| [µas]"},
+                      widths={"model": 120, "body": 90, "gm_km3_s2": 110, "E_percent": 140, "max_abs_error_uas": 120},
+                      formatters={"model": HTMLTemplateFormatter(template=SELECTED_TEMPLATE),
+                                  "gm_km3_s2": _scientific(), "E_percent": NumberFormatter(format="0.000"),
+                                  "max_abs_error_uas": _scientific()})
+
+
+def confirmation_table() -> tuple[DataTable, ColumnDataSource]:
+    """The borderline candidates: analytic and global-solve E%(E) at the same n (compute.confirmation_rows)."""
+    columns = {"body": [], "sources": [], "analytic_E_percent": [], "solve_E_percent": [], "agree": []}
+    return data_table(columns, height=56, width=520,
+                      titles={"analytic_E_percent": "analytic E%(E) [%]", "solve_E_percent": "global solve E%(E) [%]"},
+                      widths={"analytic_E_percent": 130, "solve_E_percent": 150},
+                      formatters={"analytic_E_percent": NumberFormatter(format="0.000"),
+                                  "solve_E_percent": NumberFormatter(format="0.000")})
+
+
+class SelectionStepsPlot:
+    """E%(E) of the bodies left out after each greedy step (bars on a logarithmic axis: green within the
+    limit, orange above it), each bar labelled, and the limit 100 F as a dashed line. A zero is drawn as an
+    empty bar at the axis floor, labelled '0 %'."""
+
+    def __init__(self):
+        self.figure = _figure("E% of the bodies left out after each greedy step",
+                              "body put into the model (greedy order)", "E%(E) of the bodies left out [%]",
+                              (420, 240), x_range=FactorRange(factors=[compute.NO_BODY_IN_THE_MODEL]), y_axis_type="log",
+                              y_range=Range1d(0.01, 200))
+        self.source = ColumnDataSource({"step": [], "E_percent_left": [], "top": [], "colour": [], "label": []})
+        self.bars = self.figure.vbar(x="step", top="top", bottom=0.01, width=0.7, source=self.source,
+                                     fill_color="colour", line_color="black")
+        self.figure.text(x="step", y="top", text="label", source=self.source, text_align="center",
+                         text_baseline="bottom", text_font_size="10px", y_offset=-2)
+        self.limit = ColumnDataSource({"y": []})
+        limit = self.figure.hspan(y="y", source=self.limit, line_color=LIMIT_COLOUR, line_dash="dashed", line_width=2)
+        self.legend = _legend_below(self.figure, [("limit 100·F", [limit])])
+        self.figure.add_tools(HoverTool(renderers=[self.bars], tooltips=[
+            ("after", "@step"), ("E% left", "@E_percent_left{%.4g} %")], formatters={"@E_percent_left": PRINTF}))
+
+    def update(self, doc: dict):
+        rows = compute.step_rows(doc)
+        limit = doc["limit_percent"]
+        values = np.asarray(rows["E_percent_left"], dtype=np.float64)
+        positive = values[values > 0]
+        floor = 10.0 ** math.floor(math.log10(min([limit, *positive]) / 3))
+        self.figure.x_range.factors = rows["step"]
+        self.bars.glyph.bottom = floor
+        self.source.data = {"step": rows["step"], "E_percent_left": values, "top": np.maximum(values, floor),
+                            "colour": [WITHIN_COLOUR if within else ABOVE_COLOUR for within in rows["within_limit"]],
+                            "label": [compute.percent_text(value) for value in values]}
+        self.figure.y_range.update(start=floor, end=10.0 ** math.ceil(math.log10(max(values.max(), limit) * 3)))
+        self.limit.data = {"y": [limit]}
+        self.legend.items[0].label = {"value": f"limit 100·F = {compute.percent_text(limit)}"}
+        self.figure.title.text = f"{compute.accuracy_text(doc)} of the bodies left out after each greedy step"
+
+
+class CrossSectionPlots:
+    """A body's 2 m / |x_oB| (the deflection 90° from it) and the radius ψ_L of the cap where its deflection
+    reaches the level, against the date; the two figures share the time axis."""
+
+    # Until the first answer: the nominal mission, in ms since 1970 (explicit ranges: an empty figure with
+    # automatic ranges never finishes its layout).
+    EMPTY_DATES_MS = (1388534400000.0, 1546300800000.0)
+
+    def __init__(self):
+        self.deflection = _figure("2 m / d: the deflection 90° from the body", "date (TDB)", "2 m / d [µas]",
+                                  CURVE_FRAME, x_axis_type="datetime", x_range=Range1d(*self.EMPTY_DATES_MS),
+                                  y_range=Range1d(0, 1))
+        self.cap = _figure("cap radius ψ_L (deflection ≥ L inside)", "date (TDB)", "ψ_L [deg]", CURVE_FRAME,
+                           x_axis_type="datetime", x_range=self.deflection.x_range, y_range=Range1d(0, 1))
+        self.source = ColumnDataSource({"t": [], "two_m_over_d_uas": [], "cap_radius_deg": []})
+        for fig, column, label, unit in ((self.deflection, "two_m_over_d_uas", "2 m / d", "µas"),
+                                         (self.cap, "cap_radius_deg", "ψ_L", "deg")):
+            line = fig.line("t", column, source=self.source, color=BODY_PALETTE[0], line_width=1.5)
+            fig.add_tools(HoverTool(renderers=[line], mode="vline", tooltips=[
+                ("date", "@t{%F}"), (label, f"@{column}{{%.4g}} {unit}")],
+                formatters={"@t": "datetime", f"@{column}": PRINTF}))
+        self.figures = (self.deflection, self.cap)
+
+    def update(self, doc: dict):
+        series = doc["series"]
+        t = compute.jd_to_unix_ms(series["t_jd"])
+        self.source.data = {"t": t, "two_m_over_d_uas": series["two_m_over_d_uas"], "cap_radius_deg": series["cap_radius_deg"]}
+        self.deflection.x_range.update(start=float(t[0]), end=float(t[-1]))
+        for fig, column in ((self.deflection, "two_m_over_d_uas"), (self.cap, "cap_radius_deg")):
+            fig.y_range.update(**compute.padded_range(series[column]))
+        self.deflection.title.text = f"{doc['body']}: 2 m / d, the deflection 90° from it"
+        self.cap.title.text = f"{doc['body']}: cap radius ψ_L where the deflection ≥ {doc['level_uas']:g} µas"

@@ -76,6 +76,8 @@ LOOKUP_JS = """([key, value, column]) => {
   return null;
 }"""
 SMALL_RUN_END = "2014-07-01T00:00"
+# A small selection (seconds): E = 1 uas, F = 1 %, Jupiter and Ceres on 1000 uniform sources; Jupiter is needed.
+SMALL_SELECTION = '?tab=bodies&select_candidates=["jupiter","ceres"]&select_catalog=uniform&select_accuracy_uas=1.0'
 
 
 def sky_planes(page):
@@ -105,12 +107,15 @@ def test_every_page_renders_without_sideways_scrolling_at_1280x720(page, server)
     assert no_horizontal_scroll(page)
     page.screenshot(path=SCREENSHOTS / "dashboard-track.png", full_page=True)
     for tab, ready in (("Encounter", ".gaiarel-encounter-plot canvas"), ("Runs", ".gaiarel-runs-table .slick-row"),
-                       ("Results", ".gaiarel-sky-map canvas"), ("Which effects matter", ".gaiarel-effects-table .slick-row")):
+                       ("Results", ".gaiarel-sky-map canvas"), ("Which effects matter", ".gaiarel-effects-table .slick-row"),
+                       ("Which bodies", ".gaiarel-select-submit button")):
         open_tab(page, tab)
         page.locator(ready).first.wait_for(state="visible", timeout=REDRAW_TIMEOUT_MS)
         assert no_horizontal_scroll(page), tab
-        page.screenshot(path=SCREENSHOTS / f"dashboard-{tab.split()[0].lower()}.png", full_page=True)
+        page.screenshot(path=SCREENSHOTS / f"dashboard-{tab.lower().replace(' ', '-')}.png", full_page=True)
+    open_tab(page, "Which effects matter")
     effects = page.locator(".gaiarel-effects-table")
+    effects.locator(".slick-row").first.wait_for(state="visible", timeout=REDRAW_TIMEOUT_MS)
     assert effects.locator(".slick-row").count() >= 13  # every truncation of the shipped study
     assert effects.get_by_text("open").count() >= 13  # each row links to its run
 
@@ -253,3 +258,71 @@ def test_a_run_launched_from_the_form_finishes_and_maps(page, server):
     open_tab(page, "Results")
     select_option(page, ".gaiarel-results-run select", run_id)
     wait_title(page, f"{run_id}: parallax")
+
+
+def wait_selection(page):
+    """The selected set, the ranking table (Jupiter in the model, Ceres left out) and the greedy steps of the
+    small selection, once drawn."""
+    page.locator(".gaiarel-select-summary", has_text="The model must contain: jupiter").wait_for(timeout=LOAD_TIMEOUT_MS)
+    ranking = page.locator(".gaiarel-select-ranking .slick-row")
+    ranking.nth(1).wait_for(timeout=REDRAW_TIMEOUT_MS)
+    assert ranking.count() == 2
+    first, second = ranking.nth(0).inner_text(), ranking.nth(1).inner_text()
+    assert "✔ in the model" in first and "jupiter" in first, first
+    assert "left out" in second and "ceres" in second, second
+    page.wait_for_function(f"({LOOKUP_JS})(['step', '+ jupiter', 'label']) === '0 %'", timeout=REDRAW_TIMEOUT_MS)
+    wait_title(page, "E%(1 µas) of the bodies left out after each greedy step")
+
+
+def test_a_selection_shows_the_ranking_and_the_greedy_steps_and_its_url_restores_it(page, server, browser):
+    open_dashboard(page, server.url, SMALL_SELECTION, ready=".gaiarel-select-submit button")
+    sources = page.locator(".gaiarel-select-sources input")
+    sources.fill("30000")  # above the API's limit: its 422 names the field
+    sources.press("Enter")
+    page.locator(".gaiarel-select-submit button").click()
+    refused = page.locator(".gaiarel-select-error", has_text="Not computed (422)")
+    refused.wait_for(timeout=LOAD_TIMEOUT_MS)
+    assert "sources: at most 20000" in " ".join(refused.locator("p").all_inner_texts())
+    sources.fill("1000")
+    sources.press("Enter")
+    page.locator(".gaiarel-select-submit button").click()
+    wait_selection(page)
+    refused.wait_for(state="hidden", timeout=REDRAW_TIMEOUT_MS)
+    page.locator(".gaiarel-select-confirmation-text", has_text="No borderline candidate").wait_for(timeout=REDRAW_TIMEOUT_MS)
+    page.screenshot(path=SCREENSHOTS / "dashboard-bodies-selection.png", full_page=True)
+    page.wait_for_function("() => window.location.search.includes('select_shown=true')", timeout=REDRAW_TIMEOUT_MS)
+    other = browser.new_context(viewport={"width": 1280, "height": 720}).new_page()
+    try:
+        other.goto(page.url)  # computes the same selection when it opens
+        wait_selection(other)
+        assert other.locator(".gaiarel-select-sources input").input_value() == "1000"
+    finally:
+        other.context.close()
+
+
+# The columns of the cross section's ColumnDataSource (dates in ms since 1970, cap radius in deg).
+CROSS_SECTION_JS = """() => {
+  for (const doc of Bokeh.documents) for (const model of doc.all_models)
+    if (model.type === "ColumnDataSource" && model.data.cap_radius_deg)
+      return {t: [...model.data.t], psi: [...model.data.cap_radius_deg]};
+  return null;
+}"""
+
+
+def test_a_cross_section_plots_the_body_over_the_mission(page, server):
+    open_dashboard(page, server.url, "?tab=bodies", ready=".gaiarel-cross-submit button")
+    page.locator(".gaiarel-cross-body select").select_option("saturn")
+    level = page.locator(".gaiarel-cross-level-uas input")
+    level.fill("100")
+    level.press("Enter")
+    page.locator(".gaiarel-cross-submit button").click()
+    summary = page.locator(".gaiarel-cross-summary", has_text="saturn: deflection ≥ 100 µas at least once over 2014-01-01 .. "
+                           "2019-01-01")
+    summary.wait_for(timeout=LOAD_TIMEOUT_MS)
+    assert "of 20000 gaia-bright sources" in " ".join(summary.locator("li").all_inner_texts())
+    wait_title(page, "saturn: cap radius ψ_L where the deflection ≥ 100 µas")
+    columns = page.evaluate(CROSS_SECTION_JS)
+    assert len(columns["t"]) > 100 and 0.1 < min(columns["psi"]) < max(columns["psi"]) < 0.2  # docs/selection.md
+    start_ms, end_ms = 1388534400000, 1546300800000  # 2014-01-01 and 2019-01-01 (UTC)
+    assert start_ms <= columns["t"][0] < columns["t"][-1] <= end_ms
+    page.screenshot(path=SCREENSHOTS / "dashboard-bodies-cross-section.png", full_page=True)
