@@ -1,7 +1,9 @@
 """Dashboard redraw timings in real headless Chromium against a real `gaiarel serve` with the shipped runs.
 
 Times (s, median over --repeats fresh page loads): the first plot of each page after the page opens, a Track
-input change, a Results parameter switch, a map nside change, a map frame change and a box-plot compare edit.
+input change, a Results parameter switch, a map nside change, a map frame change, a box-plot compare edit and,
+on the Which bodies page, the default selection (14 candidates, 2000 gaia-bright sources) and cross section
+(Jupiter at 10 µas, 20,000 sources), each computed by the API in the request.
 Each time runs from the input (or the page load) until the browser holds the new plot data. Prints the table
 and the load average (`uptime`); run it under `flock /tmp/gaiarel-bench.lock python bench/dashboard.py`.
 Screenshots of each page at 1280x720 go to test-output/bench-*.png.
@@ -52,8 +54,11 @@ def one_pass(browser, url, shots: Path | None) -> dict:
     def titled(prefix):
         return lambda: page.wait_for_function(f"({figure_title_js()})({prefix!r})", timeout=TIMEOUT_MS, polling=20)
 
-    def visible(selector):
-        return lambda: page.locator(selector).first.wait_for(state="visible", timeout=TIMEOUT_MS)
+    def visible(selector, text=None):
+        return lambda: page.locator(selector, has_text=text).first.wait_for(state="visible", timeout=TIMEOUT_MS)
+
+    def click(selector):
+        return lambda: page.locator(selector).click()
 
     def shot(name):
         if shots:
@@ -89,6 +94,12 @@ def one_pass(browser, url, shots: Path | None) -> dict:
     shot("effects")
     times["Runs: first table"] = _timed(lambda: open_tab(page, "Runs"), visible(".gaiarel-runs-table .slick-row"))
     shot("runs")
+    times["Bodies: first form"] = _timed(lambda: open_tab(page, "Which bodies"), visible(".gaiarel-select-submit button"))
+    times["Bodies: default selection"] = _timed(click(".gaiarel-select-submit button"),
+                                                visible(".gaiarel-select-summary", "The model must contain"))
+    times["Bodies: default cross section"] = _timed(click(".gaiarel-cross-submit button"),
+                                                    visible(".gaiarel-cross-summary", "at least once"))
+    shot("bodies")
     context.close()
     return times
 

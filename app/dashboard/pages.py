@@ -863,7 +863,7 @@ class ComputeSection(Session, param.Parameterized):
         self.form = ConfigForm(self.MODEL, self.PREFIX, defaults=self.DEFAULTS, choices={"catalog": CATALOG_NAMES})
         self.token = pn.widgets.PasswordInput(label="API token", css_classes=_css(f"{self.PREFIX}-token"), width=240,
                                               visible=token_required)
-        self.button = pn.widgets.Button(label=self.BUTTON, button_type="primary", css_classes=_css(f"{self.PREFIX}-submit"))
+        self.button = pn.widgets.Button(label=self.BUTTON, color="primary", css_classes=_css(f"{self.PREFIX}-submit"))
         self.button.on_click(self.submit)
         self.alert = _error_alert(f"{self.PREFIX}-error")
         self.answer = pn.Column(visible=True, sizing_mode="stretch_width")
