@@ -24,14 +24,15 @@ def css(name):
 
 
 @functools.cache
-def _properties(model) -> dict:
-    return model.model_json_schema()["properties"]
+def _schema(model) -> dict:
+    """The model's JSON schema, built once (read only)."""
+    return model.model_json_schema()
 
 
 def field_schema(model, name) -> dict:
     """One field's JSON schema; an optional field's (anyOf with null) merged with its non-null alternative, and
     `nullable` set."""
-    schema = dict(_properties(model)[name])
+    schema = dict(_schema(model)["properties"][name])
     options = schema.pop("anyOf", None) or [schema]
     present = [option for option in options if option.get("type") != "null"]
     merged = {**schema, **present[0]} if len(present) == 1 else {**schema, "anyOf": present}
@@ -46,10 +47,10 @@ def field_choices(model, name) -> list | None:
 
 def _nested_models(model, name) -> list[dict]:
     """The JSON schemas of the model(s) a nested field holds (one, a list of them, or a union of models)."""
-    schema = model.model_json_schema()
+    definitions = _schema(model).get("$defs", {})
     item = field_schema(model, name)
     item = item.get("items", item)
-    return [schema["$defs"][option["$ref"].rsplit("/", 1)[1]] for option in item.get("anyOf", [item]) if "$ref" in option]
+    return [definitions[option["$ref"].rsplit("/", 1)[1]] for option in item.get("anyOf", [item]) if "$ref" in option]
 
 
 def nested_properties(model, name) -> dict:

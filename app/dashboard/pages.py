@@ -866,7 +866,8 @@ class ComputeSection(Session, param.Parameterized):
         self.button = pn.widgets.Button(label=self.BUTTON, color="primary", css_classes=_css(f"{self.PREFIX}-submit"))
         self.button.on_click(self.submit)
         self.alert = _error_alert(f"{self.PREFIX}-error")
-        self.answer = pn.Column(visible=True, sizing_mode="stretch_width")
+        # never hidden: a table first laid out while hidden shows no rows (SlickGrid)
+        self.answer = pn.Column(sizing_mode="stretch_width")
         self.panes = []
 
     def sync_url(self):
@@ -905,11 +906,10 @@ class ComputeSection(Session, param.Parameterized):
     def _show_answer(self, doc: dict):
         _show(self.alert, "")
         self._draw(doc)
-        self.answer.visible = self.shown = True
+        self.shown = True
 
     def _layout(self):
-        """The form on the left; the alert, the busy note, the summary and the answer (shown once there is
-        one) on the right."""
+        """The form on the left; the alert, the busy note, the summary and the answer on the right."""
         controls = pn.Column(f"#### {self.TITLE}", *self.form.layout(), self.token, self.button, width=270,
                              css_classes=_css(f"{self.PREFIX}-form"))
         return pn.Row(controls, pn.Column(self.alert, self.busy_note, self.summary, self.answer,
@@ -932,7 +932,6 @@ class SelectionSection(ComputeSection):
         self.confirmation_text = pn.pane.Markdown("", css_classes=_css("select-confirmation-text"))
         self.panes = [_bokeh(self.ranking_table, "select-ranking"), _bokeh(self.steps.figure, "select-steps"),
                       _bokeh(self.confirmation_table, "select-confirmation")]
-        self.answer.visible = True  # a table first laid out while hidden shows no rows (SlickGrid)
 
     async def _request(self, body: dict) -> dict:
         return await self.client.selection(body, token=self.token.value)

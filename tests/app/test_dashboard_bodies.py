@@ -148,7 +148,7 @@ def test_the_cross_section_is_drawn_against_the_date(api):
     assert "saturn: deflection ≥ 100 µas at least once over 2014-01-01 .. 2019-01-01" in summary
     assert f"**sky**: {compute.percent_text(100 * core['sky_fraction'])}" in summary
     affected = round(core["catalog_fraction"] * 2000)
-    assert f"{affected} of 2000 uniform sources" in summary and section.answer.visible
+    assert f"{affected} of 2000 uniform sources" in summary and section.shown
 
 
 def test_dates_and_query_values():
