@@ -2,6 +2,7 @@
 section drawn from real answers of POST /api/selection and /api/cross-section (an app in process, small
 configurations), compared with the core's own documents."""
 
+import contextlib
 from typing import Literal
 
 import numpy as np
@@ -24,18 +25,23 @@ SMALL_SELECTION = {"candidates": ["jupiter", "ceres"], "sources": 1000, "catalog
 SMALL_CROSS_SECTION = {"body": "saturn", "level_uas": 100.0, "sources": 2000, "catalog": "uniform"}
 
 
-@pytest.fixture(scope="module")
-def api(tmp_path_factory):
-    """An ApiClient of a real app (its own data folder, no shipped runs, no job workers)."""
+@contextlib.contextmanager
+def _api(tmp, **settings):
+    """An ApiClient of a real app, started (its own data folder, no shipped runs, no job workers)."""
     from app.main import create_app
     from app.settings import Settings
 
-    tmp = tmp_path_factory.mktemp("bodies")
     (tmp / "static").mkdir()
-    app = create_app(Settings(data_dir=tmp / "data", static_runs_dir=tmp / "static"))
+    app = create_app(Settings(data_dir=tmp / "data", static_runs_dir=tmp / "static", **settings))
     app.state.run_service.manager.max_concurrent = 0
     with TestClient(app):
         yield ApiClient(app)
+
+
+@pytest.fixture(scope="module")
+def api(tmp_path_factory):
+    with _api(tmp_path_factory.mktemp("bodies")) as api:
+        yield api
 
 
 def _filled(section, values: dict):
@@ -132,6 +138,17 @@ def test_an_api_problem_is_shown_naming_the_field(api):
     assert section.alert.visible and "Not computed** (422)" in section.alert.object
     assert "sources: at most 20000" in section.alert.object
     assert not section.shown and not section.button.disabled
+
+
+def test_the_token_field_is_sent_when_the_service_requires_one(tmp_path):
+    with _api(tmp_path, api_token="secret") as api:
+        section = _filled(CrossSectionSection(api, token_required=True), SMALL_CROSS_SECTION)
+        assert section.token.visible and not CrossSectionSection(api).token.visible
+        _run(section.submit())
+        assert "Not computed** (401)" in section.alert.object and not section.shown
+        section.token.value = "secret"
+        _run(section.submit())
+        assert section.shown and not section.alert.visible
 
 
 def test_the_cross_section_is_drawn_against_the_date(api):
