@@ -422,6 +422,7 @@ def _run_cross_section(args):
 def _run_lens(args):
     from core.experiment.config import parse_spec, validated_spec
     from core.experiment.star_lensing import StarLensingConfig, UserStar, run_star_lensing
+    from core.vocabulary import PARAMETERS
 
     fields = model_fields(args, StarLensingConfig, exclude=("star",))
     if args.star:
@@ -442,9 +443,10 @@ def _run_lens(args):
     deflection = doc["deflection"]
     print(f"  deflection over the mission     {deflection['min_uas']:.4g} .. {deflection['max_uas']:.4g} uas "
           f"(varies by {deflection['variation_uas']:.4g} uas; {source['n_transits']} transits)")
-    print(f"  {'errors':<14}" + "".join(f"{name:>15}" for name in doc["errors"]["analytic"]))
+    print(f"  {'errors':<14}" + "".join(f"{name:>15}" for name in PARAMETERS))
     for model, errors in doc["errors"].items():
-        print(f"  {model:<14}" + "".join(f"{value:>15.5g}" for value in errors.values()))
+        values = "".join(f"{errors[name]:>15.5g}" for name in PARAMETERS) if errors else "  not solvable (too few transits)"
+        print(f"  {model:<14}" + values)
 
 
 # --- serve, precompute -------------------------------------------------------------------------------------

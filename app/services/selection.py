@@ -11,6 +11,8 @@ wait), so a few requests cannot grow the server unboundedly. Larger selections: 
 import threading
 
 from app.services.errors import InvalidInput
+from core.errors import FieldError
+from core.experiment.cost import span_days
 from core.experiment.cross_section import CrossSectionConfig, run_cross_section
 from core.experiment.selection import SelectionConfig, run_selection
 from core.experiment.star_lensing import StarLensingConfig, run_star_lensing
@@ -23,6 +25,7 @@ _slots = threading.BoundedSemaphore(COMPUTE_SLOTS)
 
 
 def _check(value: int, limit: int, field: str):
+    """InvalidInput at `field` when value exceeds the API's limit."""
     if value > limit:
         raise InvalidInput(f"{field}: at most {limit} over the API (gaiarel on the command line has no such limit), "
                            f"got {value}", ("body", field))
@@ -32,6 +35,8 @@ def _computed(run, config):
     try:
         with _slots:
             return run(config)
+    except FieldError as exc:
+        raise InvalidInput(str(exc), ("body", exc.field)) from None
     except ValueError as exc:
         raise InvalidInput(str(exc), ("body",)) from None
 
@@ -49,6 +54,13 @@ def cross_section(config: CrossSectionConfig, max_sources: int) -> dict:
     return _computed(run_cross_section, config)
 
 
-def star_lensing(config: StarLensingConfig) -> dict:
-    """The star-lensing document of `config` (as `gaiarel lens --json`): one source, about a second."""
+def star_lensing(config: StarLensingConfig, max_samples: int, max_span_days: float) -> dict:
+    """The star-lensing document of `config` (as `gaiarel lens --json`): one source, about a second for the
+    nominal mission; its period is at most `max_span_days` (the runs' cost limit) and its series holds at most
+    `max_samples` times (max_track_samples, as /api/track)."""
+    days = span_days(config.start, config.end)
+    if days > max_span_days:
+        raise InvalidInput(f"end: the period start..end is {days:.0f} days; at most {max_span_days:.0f} days over "
+                           "the API (limit max_span_days)", ("body", "end"))
+    _check(int(days / config.step_days) + 1, max_samples, "step_days")
     return _computed(run_star_lensing, config)

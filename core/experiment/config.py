@@ -267,12 +267,13 @@ class ObservingPeriod(BaseModel):
 class ScanningLawConstants(BaseModel):
     """The constants of the nominal scanning law (docs/scanning.md); the defaults are Gaia's."""
 
-    xi_deg: float = Field(45.0, gt=0, lt=90, strict=True, description="solar aspect angle, deg")
-    precession_rev_per_year: float = Field(5.8, gt=0, le=100, strict=True,
-                                           description="precessions of the spin axis about the Sun per year")
-    spin_rate_arcsec_s: float = Field(60.0, gt=0, le=3600, strict=True, description="spin rate, arcsec/s")
-    basic_angle_deg: float = Field(106.5, gt=0, lt=180, strict=True,
-                                   description="angle between the two fields of view, deg")
+    xi_deg: float = Field(45.0, ge=1, le=89, strict=True, description="solar aspect angle, deg (1..89)")
+    precession_rev_per_year: float = Field(5.8, ge=0.01, le=100, strict=True,
+                                           description="precessions of the spin axis about the Sun per year "
+                                           "(0.01..100)")
+    spin_rate_arcsec_s: float = Field(60.0, ge=1, le=3600, strict=True, description="spin rate, arcsec/s (1..3600)")
+    basic_angle_deg: float = Field(106.5, ge=1, le=179, strict=True,
+                                   description="angle between the two fields of view, deg (1..179)")
 
     def law_constants(self) -> dict:
         """The keyword arguments of core.survey.scanning.ScanningLaw."""

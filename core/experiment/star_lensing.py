@@ -10,7 +10,8 @@ holds
   the point-lens shift theta_E^2 / theta at the mean offset;
 * the errors of the five parameters the deflection causes when the fitting model leaves the lens out, from the
   analytic model (AL only, core.experiment.analytic) and from the solve with the attitude fixed (AL and AC,
-  one 5x5 system, core.experiment.pipeline), on the scanning law's transits of the source.
+  one 5x5 system, core.experiment.pipeline), on the scanning law's transits of the source (None where too
+  few transits leave the five parameters undetermined).
 
 The weak-field deflection (GREM) is valid for offsets much larger than the Einstein radius theta_E; within
 WEAK_FIELD_FACTOR theta_E the document says so (the exact major-image shift is given beside it).
@@ -22,6 +23,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from core.errors import FieldError
 from core.experiment.analytic import analytic_errors
 from core.experiment.config import ObservingPeriod, RunConfig, ScanningLawConstants, raise_field_errors
 from core.experiment.pipeline import Setup, no_progress, refit_linear
@@ -48,6 +50,9 @@ from core.vocabulary import PARAMETERS, STAR_LENS_NAMES
 # theta_E^2 / theta^2 relative, 11 % at 3 theta_E).
 WEAK_FIELD_FACTOR = 3.0
 MAX_OFFSET_DEG = 45.0
+# A source closer than this to a component (from the barycentre, at the reference epoch) is refused: the
+# point-mass deflection diverges there.
+MIN_SEPARATION_ARCSEC = 1e-3
 
 
 class UserStar(BaseModel):
@@ -118,13 +123,18 @@ def _ra_dec(u):
 
 def point_lens_shift_uas(lens: StarLens, direction, source_distance_pc):
     """(east, north) uas: the summed major-image shifts of the components (theta_+ - theta, away from each) of a
-    source in `direction` seen from the barycentre, and the smallest separation over Einstein radius."""
+    source in `direction` seen from the barycentre, and the smallest separation over Einstein radius.
+    FieldError at offset_arcsec when the source is within MIN_SEPARATION_ARCSEC of a component."""
     e_alpha, e_delta, _ = normal_triad(*_ra_dec(direction))
     shift, closest = np.zeros(3), np.inf
-    for _, ra_deg, dec_deg, mass_msun in lens.components:
+    for label, ra_deg, dec_deg, mass_msun in lens.components:
         towards = normal_triad(np.radians(ra_deg), np.radians(dec_deg))[2]
         away = towards - direction * dot(towards, direction)
         theta = float(np.arctan2(np.linalg.norm(away), dot(towards, direction)))
+        if theta < MIN_SEPARATION_ARCSEC * const.ARCSEC:
+            component = f"{lens.name} {label}".strip()
+            raise FieldError("offset_arcsec", f"the source lies {theta / const.ARCSEC:.3g}\" from {component}; it "
+                             f"must be at least {MIN_SEPARATION_ARCSEC:g}\" from every component")
         theta_e = einstein_radius_rad(const.GM_KM3_S2["sun"] * mass_msun, lens.distance_pc * PARSEC_KM,
                                       source_distance_pc * PARSEC_KM)
         shift -= major_image_shift_rad(theta, theta_e) * away / np.linalg.norm(away)
@@ -154,6 +164,7 @@ def run_star_lensing(config: StarLensingConfig, progress=None) -> dict:
     lensing = RelativityModel(deflectors=lens.deflectors(source_distance), quadrupoles=False)
     centre = lens_centre(lens)
     direction = source_direction(centre, config.offset_arcsec * const.ARCSEC, np.radians(config.position_angle_deg))
+    point_east, point_north, closest = point_lens_shift_uas(lens, direction, source_distance)  # refuses theta ~ 0
     ra, dec = _ra_dec(direction)
     parallax_mas = 0.0 if np.isinf(source_distance) else 1000.0 / source_distance
     catalog = Catalog("lensed source", [1], [ra], [dec], [parallax_mas], [config.pmra_mas_yr], [config.pmdec_mas_yr])
@@ -164,15 +175,15 @@ def run_star_lensing(config: StarLensingConfig, progress=None) -> dict:
     east, north = deflection_series(lensing, catalog, epoch_jd, t_grid, observer)
     theta_e = einstein_radius_rad(const.GM_KM3_S2["sun"] * lens.mass_msun, lens.distance_pc * PARSEC_KM,
                                   source_distance * PARSEC_KM)
-    point_east, point_north, closest = point_lens_shift_uas(lens, direction, source_distance)
 
     progress("transits", 0.0)
     law = ScanningLaw(start_jd, end_jd, **config.law_constants())
     transits = find_transits(law, catalog.unit_vectors(), start_jd, end_jd)
     truth = catalog.parameters_at(epoch_jd)
     progress("analytic", 0.0)
-    analytic = sum(analytic_errors(truth, transits.source_index, transits.t_jd, transits.theta_rad, d, observer)
-                   .errors_uas for d in lensing.deflectors)
+    parts = [analytic_errors(truth, transits.source_index, transits.t_jd, transits.theta_rad, d, observer)
+             for d in lensing.deflectors]
+    analytic = sum(part.errors_uas for part in parts)[0] if bool(parts[0].solvable[0]) else None
     progress("solve", 0.0)
     solve = fixed_attitude_errors(config, catalog, truth, law, lensing, start_jd, end_jd, eph)
     progress("done", 1.0)
@@ -195,15 +206,19 @@ def run_star_lensing(config: StarLensingConfig, progress=None) -> dict:
                        "mean_east_uas": float(east.mean()), "mean_north_uas": float(north.mean()),
                        "variation_uas": float(np.hypot(np.ptp(east), np.ptp(north)))},
         "series": {"t_jd": t_grid.tolist(), "east_uas": east.tolist(), "north_uas": north.tolist()},
-        "errors": {"analytic": dict(zip(PARAMETERS, map(float, analytic[0]))),
-                   "solve": dict(zip(PARAMETERS, map(float, solve)))},
+        "errors": {"analytic": _named(analytic), "solve": _named(solve)},
         "timings_s": {"total": round(time.perf_counter() - started, 3)},
     }
 
 
+def _named(errors):
+    """{parameter: error} (uas, uas/yr), or None for a source too poorly observed to be solved."""
+    return None if errors is None else dict(zip(PARAMETERS, map(float, errors)))
+
+
 def fixed_attitude_errors(config, catalog, truth, law, lensing, start_jd, end_jd, eph):
     """The source's five errors (uas, uas/yr) from the solve with the attitude fixed: observations of FULL plus
-    the lens fitted with FULL (AL and AC weighted as in the solve)."""
+    the lens fitted with FULL (AL and AC weighted as in the solve); None when the source cannot be solved."""
     full = RelativityModel.full(eph)
     models = ModelSet.of([full.with_deflectors(*lensing.deflectors), full], start_jd, end_jd, eph)
     run = RunConfig(start=config.start, end=config.end, **config.law_constants(), sources=1, missing=[],
@@ -212,4 +227,4 @@ def fixed_attitude_errors(config, catalog, truth, law, lensing, start_jd, end_jd
                                                                           end_jd, eph),
                   models, np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64))
     refits = refit_linear(setup, [1.0])
-    return refits.errors_uas[0, 0]
+    return refits.errors_uas[0, 0] if bool(refits.solvable[0]) else None

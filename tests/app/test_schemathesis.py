@@ -23,12 +23,13 @@ HOST = IN_PROCESS_BASE_URL.removeprefix("http://")
 
 @pytest.fixture(scope="module")
 def fuzz_schema(tmp_path_factory):
-    """The schema of an app with a token (sent by the cases, so bodies reach validation), a low MAX_SOURCES and
+    """The schema of an app with a token (sent by the cases, so bodies reach validation), a low MAX_SOURCES, a
+    short longest period (what the routes computed in the request, e.g. /api/star-lensing, may cost) and
     an idle queue (accepted runs stay queued: fuzzing computes nothing). Schemathesis runs the app's lifespan."""
     tmp = tmp_path_factory.mktemp("fuzz")
     (tmp / "static").mkdir()
     app = create_app(Settings(data_dir=tmp / "data", static_runs_dir=tmp / "static", api_token=TOKEN,
-                              max_sources=500))
+                              max_sources=500, max_span_years=0.6))
     app.state.run_service.manager.max_concurrent = 0
     schema = schemathesis.openapi.from_asgi("/openapi.json", app, headers={"host": HOST})
     yield schema

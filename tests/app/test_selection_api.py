@@ -75,6 +75,10 @@ def test_openapi_lists_the_routes(idle_client):
                         "bodies": [{"name": "x", "gm_km3_s2": 1.0, "spk_path": "/etc/passwd", "spk_target": 5}]},
      "spk_path"),
     ("/api/star-lensing", {"source_distance_pc": 1.0}, "source_distance_pc"),
+    ("/api/star-lensing", {"step_days": 0.01}, "step_days"),  # 182,000 samples: above max_track_samples
+    ("/api/star-lensing", {"start": "1950-01-01T00:00", "step_days": 10.0}, "end"),  # 69 years: above max_span_days
+    ("/api/star-lensing", {"star": {"ra_deg": 1.0, "dec_deg": 1.0, "mass_msun": 1.0, "distance_pc": 5.0},
+                           "offset_arcsec": 1e-9}, "offset_arcsec"),
     ("/api/star-lensing", {"star": {"ra_deg": 10.0, "dec_deg": 0.0, "mass_msun": -1.0, "distance_pc": 5.0}},
      "mass_msun"),
 ])

@@ -143,13 +143,14 @@ class StarLensing(BaseModel):
     closest_component_einstein_radii: float
     deflection: dict[str, float]
     series: LensSeries
-    errors: dict[Literal["analytic", "solve"], dict[str, float]]
+    errors: dict[Literal["analytic", "solve"], dict[str, float] | None] = Field(
+        description="per model the five errors (uas, uas/yr), null when the source is too poorly observed")
     timings_s: dict[str, float]
 
 
 @router.post("/star-lensing", response_model=StarLensing, dependencies=[TokenDep], responses=AUTH_RESPONSES)
-def post_star_lensing(config: StarLensingConfig) -> dict:
+def post_star_lensing(config: StarLensingConfig, settings: SettingsDep) -> dict:
     """A shipped lens (alpha-cen) or a user star deflecting a source at `offset_arcsec` and `position_angle_deg`
     from it at `source_distance_pc`: the deflection over the period and the position, parallax and
     proper-motion errors of the analytic model and of the solve with the attitude fixed."""
-    return service.star_lensing(config)
+    return service.star_lensing(config, settings.max_track_samples, settings.cost_limits.max_span_days)

@@ -79,3 +79,10 @@ def test_a_source_in_front_of_the_lens_is_refused_and_the_strong_field_flagged()
         StarLensingConfig(source_distance_pc=1.0)
     star = UserStar(ra_deg=100.0, dec_deg=20.0, mass_msun=1.0, distance_pc=10.0)  # theta_E = 0.0285"
     assert not _lensing(star=star, offset_arcsec=0.05, end="2014-02-01T00:00")["weak_field"]
+
+
+def test_a_source_on_a_component_is_refused_and_an_unobserved_one_is_not_solved():
+    with pytest.raises(ValueError, match="the source lies 1e-06\" from star"):
+        _lensing(star=UserStar(ra_deg=10.0, dec_deg=0.0, mass_msun=1.0, distance_pc=5.0), offset_arcsec=1e-6)
+    doc = _lensing(end="2014-01-03T00:00")  # two days: too few transits for five parameters
+    assert doc["errors"] == {"analytic": None, "solve": None} and doc["source"]["n_transits"] < 5
