@@ -127,7 +127,8 @@ def precompute(out: Path, *, sources: int = DEFAULT_SOURCES, start: str | None =
     Returns {"study": study.json document, "analytic": stats.json, "bytes": shipped size, "wall_time_s"}.
     """
     from core.experiment.analytic import run_analytic
-    from core.experiment.config import TRUNCATABLE, AnalyticConfig, StudyConfig
+    from core.experiment.config import AnalyticConfig, StudyConfig
+    from core.vocabulary import TRUNCATABLE
     from core.experiment.study import run_study
 
     if top < 1:

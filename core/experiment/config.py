@@ -33,8 +33,6 @@ from core.vocabulary import (  # noqa: F401  (re-exported for the REST schemas)
     CATALOG_NAMES,
     DEFAULT_BODIES,
     EFFECTS,
-    MINOR_BODY_NAMES,
-    STAR_LENS_NAMES,
     TRUNCATABLE,
 )
 
@@ -189,11 +187,7 @@ def parse_user_body(spec: str) -> "KeplerianBody | SpkBody":
     problem."""
     values = parse_spec(spec, {**KeplerianBody.model_fields, **SpkBody.model_fields}, "body", ("name", "spk_path"))
     model = SpkBody if "spk_path" in values or "spk_target" in values else KeplerianBody
-    if "spk_target" in values:
-        if not float(values["spk_target"]).is_integer():
-            raise ValueError(f"body: spk_target must be an integer NAIF code, got {values['spk_target']}")
-        values["spk_target"] = int(values["spk_target"])
-    return validated_spec(model, values, "body")
+    return validated_spec(model, values, "body")  # spk_target: a whole number is taken as the int
 
 
 class KeplerianBody(BodyMass):

@@ -29,7 +29,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from core.experiment.analytic import analytic_errors
-from core.experiment.config import KeplerianBody, RunConfig, SpkBody, UserBody  # noqa: F401  (the user bodies)
+from core.experiment.config import RunConfig, UserBody
 from core.experiment.pipeline import no_progress, run_pipeline
 from core.experiment.scenarios import PRESET_NAMES, PRESETS
 from core.physics.deflectors import NAMED_BODIES, named_deflectors

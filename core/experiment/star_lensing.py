@@ -29,7 +29,7 @@ from core.experiment.config import ObservingPeriod, RunConfig, ScanningLawConsta
 from core.experiment.pipeline import Setup, no_progress, refit_linear
 from core.physics import constants as const
 from core.physics.ephemeris import default_ephemeris
-from core.physics.grem import RelativityModel, coordinate_direction, normal_triad, tangent_vectors
+from core.physics.grem import RelativityModel, coordinate_direction, normal_triad, ra_dec, tangent_vectors
 from core.physics.microlensing import (
     PARSEC_KM,
     StarLens,
@@ -118,7 +118,8 @@ def source_direction(centre, offset_rad, position_angle_rad):
 
 
 def _ra_dec(u):
-    return float(np.arctan2(u[1], u[0]) % (2 * np.pi)), float(np.arcsin(np.clip(u[2], -1.0, 1.0)))
+    """(ra, dec) rad of one unit vector, as floats."""
+    return tuple(map(float, ra_dec(u)))
 
 
 def point_lens_shift_uas(lens: StarLens, direction, source_distance_pc):

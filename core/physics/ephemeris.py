@@ -159,8 +159,9 @@ class Ephemeris:
                 raise UnknownBodyError(f"{self.name} has no segment for NAIF code {body}")
             unreadable = [s for s in chain if type(s) is BaseSegment]  # jplephem's class for unsupported types
             if unreadable:
-                raise UnknownBodyError(f"{self.name}: segment {unreadable[0].target} (SPK type {unreadable[0].data_type}) "
-                                       "cannot be read; jplephem reads SPK types 2, 3 and 9")
+                segment = unreadable[0]
+                raise UnknownBodyError(f"{self.name}: segment {segment.target} (SPK type {segment.data_type}) cannot "
+                                       "be read; jplephem reads SPK types 2, 3 and 9")
             return chain
         if body not in self.bodies:
             raise UnknownBodyError(f"unknown body {body!r}; {self.name} provides: {', '.join(self.bodies)}")

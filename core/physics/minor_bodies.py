@@ -139,7 +139,6 @@ def shipped_minor_bodies():
             for name, body in data["bodies"].items()}
 
 
-
 def spk_deflector(name, gm_km3_s2, radius_km, kernel_path, target, eph):
     """The Deflector of NAIF body `target` read from the SPK kernel at `kernel_path` (types 2, 3, 9), chained to
     the SSB through `eph` where the kernel stops (a small-body kernel usually gives the body relative to the
