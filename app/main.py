@@ -17,6 +17,7 @@ from app.jobs.lock import DataDirLock
 from app.jobs.store import RunStore
 from app.jobs.workers import RESTART_REASON, JobManager
 from app.services.runs import RunService
+from app.services.selection_jobs import SelectionJobService
 from app.services.studies import StudyService
 from app.settings import Settings
 
@@ -28,7 +29,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     store = RunStore(settings.db_path)
     manager = JobManager(store, settings.runs_dir, settings.max_concurrent_jobs, threads=settings.workers,
                          time_limit_s=settings.run_time_limit_s, studies_dir=settings.studies_dir,
-                         dask_scheduler=settings.dask_scheduler)
+                         dask_scheduler=settings.dask_scheduler, selections_dir=settings.selections_dir)
     service = RunService(settings, store, manager)
     studies = StudyService(service)
 
@@ -56,6 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.run_service = service
     app.state.study_service = studies
+    app.state.selection_service = SelectionJobService(service)
     install_problem_handlers(app)
     app.include_router(api_router)
     app.include_router(selection.router, prefix="/api")

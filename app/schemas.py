@@ -182,6 +182,33 @@ class StudyList(BaseModel):
     count: int
 
 
+# --- selections (jobs) -----------------------------------------------------------------------------------
+
+class SelectionJob(BaseModel):
+    """A deflector-selection job's state: progress 0..1 over its stages (transits, solve, confirm); once done its
+    document is at GET /api/selections/{id}/result."""
+
+    id: str
+    status: RunStatus
+    stage: str | None
+    progress: float = Field(ge=0, le=1, description="of the whole selection, each stage counting equally")
+    stage_progress: float | None = Field(None, ge=0, le=1, description="within the current stage")
+    elapsed_s: float | None = Field(None, description="seconds since it started (until it finished)")
+    eta_s: float | None = Field(None, description="estimated seconds left while running; null when unknown")
+    config: dict[str, Any]
+    created_at: str
+    started_at: str | None
+    finished_at: str | None
+    error: str | None
+
+
+class SelectionJobList(BaseModel):
+    """A page of selections, newest first, with the total count."""
+
+    data: list[SelectionJob]
+    count: int
+
+
 # --- run results -----------------------------------------------------------------------------------------
 
 class ParameterStats(BaseModel):

@@ -97,3 +97,8 @@ class Settings(BaseSettings):
     def studies_dir(self) -> Path:
         """Folder holding one study folder (study.json and a run folder per truncation) per submitted study."""
         return self.data_dir / "studies"
+
+    @property
+    def selections_dir(self) -> Path:
+        """Folder holding one folder (selection.json) per deflector-selection job."""
+        return self.data_dir / "selections"

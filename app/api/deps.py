@@ -8,6 +8,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.exceptions import HTTPException
 
 from app.services.runs import RunService
+from app.services.selection_jobs import SelectionJobService
 from app.services.studies import StudyService
 from app.settings import Settings
 
@@ -29,9 +30,15 @@ def get_study_service(request: Request) -> StudyService:
     return request.app.state.study_service
 
 
+def get_selection_service(request: Request) -> SelectionJobService:
+    """The app's selection-jobs service."""
+    return request.app.state.selection_service
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RunServiceDep = Annotated[RunService, Depends(get_run_service)]
 StudyServiceDep = Annotated[StudyService, Depends(get_study_service)]
+SelectionServiceDep = Annotated[SelectionJobService, Depends(get_selection_service)]
 
 
 MAX_OFFSET = 2**31 - 1

@@ -1,7 +1,8 @@
 """SQLite store of jobs (WAL mode), shared by the server process and its worker processes.
 
-One table, `runs`, holds both kinds of job: a run (`kind` 'run', one pipeline) and a study (`kind` 'study',
-core.experiment.study: one refit per truncation). They share the queue, the concurrency limit and the leases. When a
+One table, `runs`, holds every kind of job: a run (`kind` 'run', one pipeline), a study (`kind` 'study',
+core.experiment.study: one refit per truncation) and a deflector selection (`kind` 'selection',
+core.experiment.selection). They share the queue, the concurrency limit and the leases. When a
 study finishes, each of its truncations is recorded as a done run (`study_id` the study, `label` its folder
 inside the study's folder), listed and served like any other run. Besides the overall progress a running job
 records its stage's own progress and, while solving, its solver iteration; a job may carry a name, and a
@@ -21,14 +22,14 @@ import sqlite3
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
 from typing import NamedTuple
 
 RUN_ID_RE = re.compile(r"[a-z0-9-]{1,64}")
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
 ACTIVE_STATUSES = ("queued", "running")
-KINDS = ("run", "study")
+KINDS = ("run", "study", "selection")
 # A study's truncation label names its folder inside the study's folder (core.experiment.study: effects joined by '+').
 LABEL_RE = re.compile(r"[a-z0-9][a-z0-9+-]{0,199}")
 
@@ -45,7 +46,7 @@ CREATE TABLE IF NOT EXISTS runs (
     error TEXT,
     read_only INTEGER NOT NULL DEFAULT 0,
     lease TEXT,
-    kind TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study')),
+    kind TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study', 'selection')),
     study_id TEXT,
     label TEXT,
     name TEXT,
@@ -56,7 +57,7 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 # Columns added since the first release of the table: (name, declaration), added to an older file on start-up.
 _ADDED_COLUMNS = (
-    ("kind", "TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study'))"),
+    ("kind", "TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study', 'selection'))"),
     ("study_id", "TEXT"),
     ("label", "TEXT"),
     ("name", "TEXT"),
@@ -70,6 +71,25 @@ CREATE INDEX IF NOT EXISTS runs_by_created ON runs (created_at);
 CREATE INDEX IF NOT EXISTS runs_by_kind ON runs (kind, created_at);
 CREATE INDEX IF NOT EXISTS runs_by_study ON runs (study_id);
 """
+
+
+def _widen_kinds(conn: sqlite3.Connection) -> None:
+    """Rebuild a runs table whose `kind` CHECK predates some of KINDS (SQLite cannot alter a constraint): copy
+    the rows into a table of the current schema, in one transaction."""
+    table_sql = conn.execute("SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'runs'").fetchone()[0]
+    if all(f"'{kind}'" in table_sql for kind in KINDS):
+        return
+    columns = ", ".join(row["name"] for row in conn.execute("PRAGMA table_info(runs)"))
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        conn.execute("ALTER TABLE runs RENAME TO runs_before_widening")
+        conn.execute(_SCHEMA.replace("CREATE TABLE IF NOT EXISTS", "CREATE TABLE"))
+        conn.execute(f"INSERT INTO runs ({columns}) SELECT {columns} FROM runs_before_widening")
+        conn.execute("DROP TABLE runs_before_widening")
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    conn.execute("COMMIT")
 
 
 def is_valid_run_id(run_id: str) -> bool:
@@ -96,7 +116,7 @@ def study_run_id(study_id: str, label: str) -> str:
 
 def utc_now() -> str:
     """Current UTC time as an ISO string to the millisecond."""
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
 @dataclass(frozen=True)
@@ -199,6 +219,7 @@ class RunStore:
             for name, declaration in _ADDED_COLUMNS:
                 if name not in present:
                     conn.execute(f"ALTER TABLE runs ADD COLUMN {name} {declaration}")
+            _widen_kinds(conn)
             conn.executescript(_INDEXES)
 
     def journal_mode(self) -> str:

@@ -1,4 +1,5 @@
-"""Worker processes: one 'spawn' process per running job (a run or a study), supervised by a thread of the server.
+"""Worker processes: one 'spawn' process per running job (a run, a study or a deflector selection), supervised by a
+thread of the server.
 
 The server's event loop never computes. A run whose config is an analytic-model one ("model": "analytic")
 runs core.experiment.analytic instead of the pipeline. `JobManager` claims queued runs from the store (at most
@@ -31,16 +32,20 @@ RESTART_REASON = "interrupted by server restart"
 UNSOLVABLE_HINT = ("use more sources, a longer period (start..end), a longer knot_seconds, or fix_attitude")
 SHUTDOWN_REASON = "interrupted by server shutdown"
 THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-# The stages core.experiment.pipeline.run_pipeline reports, in order, each with a fraction 0..1 of its own.
+# The stages core.experiment.selection.run_selection reports, in order (confirm only with confirm_sources > 0).
+SELECTION_STAGES = ("transits", "solve", "confirm")
+# Where a selection job writes its document (the `gaiarel select --json` document) in its folder.
+SELECTION_FILE = "selection.json"
 
 
-def overall_progress(stage: str, fraction: float) -> float:
-    """A stage and its own fraction -> progress of the whole run, 0..1 (0 for a stage not listed)."""
+def overall_progress(stage: str, fraction: float, stages: tuple[str, ...] = PIPELINE_STAGES) -> float:
+    """A stage and its own fraction -> progress of the whole job, 0..1 (0 for a stage not listed); `stages`
+    are the job's stages in order (core.experiment.pipeline.run_pipeline's by default)."""
     if stage == "done":
         return 1.0
-    if stage not in PIPELINE_STAGES:
+    if stage not in stages:
         return 0.0  # the store keeps the progress reached so far
-    return (PIPELINE_STAGES.index(stage) + min(max(float(fraction), 0.0), 1.0)) / len(PIPELINE_STAGES)
+    return (stages.index(stage) + min(max(float(fraction), 0.0), 1.0)) / len(stages)
 
 
 class _ProgressReporter:
@@ -50,8 +55,10 @@ class _ProgressReporter:
     once per iteration; a study's count runs on over its truncations, an iterative run's counts outer
     iterations), recorded as the run's `iteration`."""
 
-    def __init__(self, store: RunStore, run_id: str, lease: str, count_iterations: bool = True):
+    def __init__(self, store: RunStore, run_id: str, lease: str, count_iterations: bool = True,
+                 stages: tuple[str, ...] = PIPELINE_STAGES):
         self.store, self.run_id, self.lease, self.count_iterations = store, run_id, lease, count_iterations
+        self.stages = stages
         self._stage, self._last, self._iterations = None, 0.0, 0
 
     def __call__(self, stage: str, fraction: float) -> None:
@@ -60,7 +67,8 @@ class _ProgressReporter:
         self._iterations += solving
         now = time.monotonic()
         if stage != self._stage or fraction >= 1.0 or now - self._last >= PROGRESS_INTERVAL_S:
-            self.store.report_progress(self.run_id, self.lease, stage, overall_progress(stage, fraction), fraction,
+            self.store.report_progress(self.run_id, self.lease, stage, overall_progress(stage, fraction, self.stages),
+                                       fraction,
                                        self._iterations if solving else None)
             self._stage, self._last = stage, now
 
@@ -103,6 +111,16 @@ def _compute_study(run_id: str, run_dir: Path, config: dict, progress, scheduler
                      ["config"], row["run"], bool(row["converged"])) for row in document["rows"]]
 
 
+def _compute_selection(run_dir: Path, config: dict, progress) -> None:
+    """Run core.experiment.selection and write its document to run_dir/SELECTION_FILE (atomically)."""
+    from core.experiment.selection import SelectionConfig, run_selection
+
+    document = run_selection(SelectionConfig.model_validate(config), progress)
+    partial = run_dir / f"{SELECTION_FILE}.partial"
+    partial.write_text(json.dumps(document))
+    partial.replace(run_dir / SELECTION_FILE)
+
+
 def _cluster(scheduler: str | None):
     """The Dask cluster a run computes on: None (this process) or a client of `scheduler`, closed after."""
     if scheduler is None:
@@ -131,15 +149,21 @@ def _compute_run(run_dir: Path, config: dict, progress, scheduler: str | None = 
 
 def run_job(db_path: str, run_id: str, lease: str, run_dir: str, config: dict, kind: str = "run",
             scheduler: str | None = None) -> None:
-    """Process entry point: run the pipeline or the analytic model (a run) or core.experiment.study (a study) into
-    run_dir and record done (with whether it converged, and a study's runs) or failed in the store."""
+    """Process entry point: run the pipeline or the analytic model (a run), core.experiment.study (a study) or
+    core.experiment.selection (a selection) into run_dir and record done (with whether it converged, and a
+    study's runs) or failed in the store."""
     _exit_with_parent()
     store = RunStore(Path(db_path))
     study_runs = []
     try:
         Path(run_dir).mkdir(parents=True, exist_ok=True)
-        progress = _ProgressReporter(store, run_id, lease, count_iterations=not is_analytic(config))
-        if kind == "study":
+        selecting = kind == "selection"
+        progress = _ProgressReporter(store, run_id, lease, count_iterations=not (selecting or is_analytic(config)),
+                                     stages=SELECTION_STAGES if selecting else PIPELINE_STAGES)
+        if selecting:
+            _compute_selection(Path(run_dir), config, progress)
+            converged = None
+        elif kind == "study":
             study_runs = _compute_study(run_id, Path(run_dir), config, progress, scheduler)
             converged = all(run.converged for run in study_runs)
         else:
@@ -155,10 +179,12 @@ class JobManager:
     """Starts queued runs in worker processes, at most max_concurrent of them at once."""
 
     def __init__(self, store: RunStore, runs_dir: Path, max_concurrent: int, threads: int | None = None,
-                 time_limit_s: float | None = None, studies_dir: Path | None = None, dask_scheduler: str | None = None):
+                 time_limit_s: float | None = None, studies_dir: Path | None = None, dask_scheduler: str | None = None,
+                 selections_dir: Path | None = None):
         self.store, self.runs_dir, self.max_concurrent, self.threads = store, runs_dir, max_concurrent, threads
         self.dask_scheduler = dask_scheduler  # runs are computed on this Dask scheduler when set
         self.studies_dir = studies_dir or Path(runs_dir).parent / "studies"
+        self.selections_dir = selections_dir or Path(runs_dir).parent / "selections"
         self.time_limit_s = time_limit_s
         self._context = multiprocessing.get_context("spawn")
         self._processes: dict[str, tuple[BaseProcess, str, float]] = {}
@@ -198,6 +224,10 @@ class JobManager:
                 self._processes[run_id][0].terminate()
         self._wake.set()
         return cancelled
+
+    def job_base(self, kind: str) -> Path:
+        """The folder holding one sub-folder per job of this kind (runs, studies, selections)."""
+        return {"study": self.studies_dir, "selection": self.selections_dir}.get(kind, self.runs_dir)
 
     def _supervise(self) -> None:
         while not self._stopping.is_set():
@@ -239,7 +269,7 @@ class JobManager:
             if claim is None:
                 return
             run_id, kind = claim.record.id, claim.record.kind
-            run_dir = run_path(self.studies_dir if kind == "study" else self.runs_dir, run_id)
+            run_dir = run_path(self.job_base(kind), run_id)
             process = self._context.Process(
                 target=run_job,
                 args=(str(self.store.path), run_id, claim.lease, str(run_dir), claim.record.config, kind,

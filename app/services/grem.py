@@ -35,8 +35,8 @@ def _check_size(start: float, end: float, step_days: float, bodies: int, extra_p
     points = np.floor((end - start) * DAYS_PER_JULIAN_YEAR / step_days) + 1 + extra_points  # float: never overflows
     if points * bodies > max_samples:
         raise InvalidInput(
-            f"step_days: {points:.6g} time samples x {bodies} bodies = {points * bodies:.6g} values; at most {max_samples} "
-            "(limit max_track_samples): use a larger step_days, a shorter period or fewer bodies",
+            f"step_days: {points:.6g} time samples x {bodies} bodies = {points * bodies:.6g} values; at most "
+            f"{max_samples} (limit max_track_samples): use a larger step_days, a shorter period or fewer bodies",
             ("query", "step_days"),
         )
 

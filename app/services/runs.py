@@ -6,7 +6,7 @@ import math
 import shutil
 import uuid
 from dataclasses import asdict
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from pathlib import Path
 
 from app.jobs.store import (
@@ -34,7 +34,8 @@ def job_folder(settings: Settings, record: RunRecord) -> Path:
         return run_path(base, record.study_id) / record.label
     if record.read_only:
         return run_path(settings.static_runs_dir, record.id)
-    return run_path(settings.studies_dir if record.kind == "study" else settings.runs_dir, record.id)
+    base = {"study": settings.studies_dir, "selection": settings.selections_dir}.get(record.kind, settings.runs_dir)
+    return run_path(base, record.id)
 
 
 def _read_json(path: Path) -> dict | None:
@@ -47,7 +48,7 @@ def _read_json(path: Path) -> dict | None:
 
 
 def _stamp(path: Path) -> str:
-    return datetime.fromtimestamp(path.stat().st_mtime, timezone.utc).isoformat(timespec="milliseconds")
+    return datetime.fromtimestamp(path.stat().st_mtime, UTC).isoformat(timespec="milliseconds")
 
 
 def _converged(stats: dict) -> bool:
@@ -98,7 +99,8 @@ class RunService:
         self.store.sync_read_only(precomputed_entries(self.settings.static_runs_dir))
 
     def create(self, run: RunCreate) -> RunCreated:
-        """Queue a run: refused (422 naming the field and the limit) beyond the cost limits, 429 if the queue is full."""
+        """Queue a run: refused (422 naming the field and the limit) beyond the cost limits, 429 if the queue is
+        full."""
         config = run.model_dump(exclude={"name"})
         return RunCreated(id=self.queue_job(lambda: validate_run_config(config, self.settings.cost_limits),
                                             name=run.name))
@@ -229,7 +231,7 @@ def public_kind(record: RunRecord) -> str:
 
 
 def _seconds_between(start: str, end: str | None) -> float:
-    stop = datetime.fromisoformat(end) if end else datetime.now(timezone.utc)
+    stop = datetime.fromisoformat(end) if end else datetime.now(UTC)
     return max((stop - datetime.fromisoformat(start)).total_seconds(), 0.0)
 
 

@@ -116,3 +116,27 @@ def test_add_refuses_beyond_the_queue_bound(store):
     claim = store.claim_next(max_running=1)  # a running run no longer counts as waiting
     assert claim.record.id == "q1"
     assert store.add("q3", {}, max_queued=2).status == "queued"
+
+
+def test_an_older_table_is_widened_to_selections_and_keeps_its_rows(tmp_path):
+    """A file whose runs table predates the selection kind (its CHECK allowed run and study only) is rebuilt at
+    start-up with every row kept, and then takes selection jobs."""
+    import sqlite3
+
+    path = tmp_path / "old.sqlite3"
+    with sqlite3.connect(path) as conn:
+        conn.execute("CREATE TABLE runs (id TEXT PRIMARY KEY, config TEXT NOT NULL, status TEXT NOT NULL, stage TEXT, "
+                     "progress REAL NOT NULL DEFAULT 0, created_at TEXT NOT NULL, started_at TEXT, finished_at TEXT, "
+                     "error TEXT, read_only INTEGER NOT NULL DEFAULT 0, lease TEXT, "
+                     "kind TEXT NOT NULL DEFAULT 'run' CHECK (kind IN ('run', 'study')))")
+        conn.execute("INSERT INTO runs (id, config, status, created_at) VALUES ('old', ?, 'done', 'x')",
+                     ('{"sources": 3}',))
+        with pytest.raises(sqlite3.IntegrityError):
+            conn.execute("INSERT INTO runs (id, config, status, created_at, kind) VALUES ('s', '{}', 'queued', 'x', "
+                         "'selection')")
+    store = RunStore(path)
+    store.initialize()
+    store.initialize()  # idempotent
+    assert store.get("old").config == {"sources": 3} and store.get("old").status == "done"
+    assert store.add("new", {}, kind="selection").kind == "selection"
+    assert [r.id for r in store.page(kind="selection")[0]] == ["new"]

@@ -11,7 +11,8 @@ router = APIRouter(prefix="/analytic", tags=["runs"], responses=PROBLEM_RESPONSE
 
 @router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep],
              responses=AUTH_RESPONSES | QUEUE_RESPONSES)
-def create_analytic_run(run: AnalyticCreate, service: RunServiceDep, request: Request, response: Response) -> RunCreated:
+def create_analytic_run(run: AnalyticCreate, service: RunServiceDep, request: Request,
+                        response: Response) -> RunCreated:
     """Queue an analytic-model run (the fields of `gaiarel analytic`): listed by GET /api/runs with kind
     'analytic', with stats, errors and maps like any run. 422 names the field (the cost limits are those of a
     solve of the same catalogue and period with the attitude fixed); 429 when the queue is full."""

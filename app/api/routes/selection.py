@@ -1,14 +1,16 @@
 """/api/selection, /api/cross-section and /api/star-lensing: which bodies a relativity model must contain, a
-body's cross section, and a nearby star lensing one source (as `gaiarel select|cross-section|lens --json`)."""
+body's cross section, and a nearby star lensing one source (as `gaiarel select|cross-section|lens --json`), computed
+in the request within a budget; /api/selections: the selection as a job of the queue, with progress."""
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Path, Request, Response
 from pydantic import BaseModel, Field
 
-from app.api.deps import SettingsDep, TokenDep
-from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES
-from app.schemas import SERVED_BODIES_DESCRIPTION
+from app.api.deps import PageDep, SelectionServiceDep, SettingsDep, TokenDep
+from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.jobs.store import RUN_ID_RE
+from app.schemas import SERVED_BODIES_DESCRIPTION, JobCreated, JobDeletion, SelectionJob, SelectionJobList
 from app.services import selection as service
 from core.experiment.config import KeplerianBody
 from core.experiment.cross_section import CrossSectionConfig
@@ -154,3 +156,42 @@ def post_star_lensing(config: StarLensingConfig, settings: SettingsDep) -> dict:
     from it at `source_distance_pc`: the deflection over the period and the position, parallax and
     proper-motion errors of the analytic model and of the solve with the attitude fixed."""
     return service.star_lensing(config, settings.max_track_samples, settings.cost_limits.max_span_days)
+
+
+SelectionId = Annotated[str, Path(pattern=f"^{RUN_ID_RE.pattern}$", description="selection id (uuid hex)")]
+
+
+@router.post("/selections", status_code=202, response_model=JobCreated, dependencies=[TokenDep],
+             responses=AUTH_RESPONSES | QUEUE_RESPONSES)
+def create_selection(config: SelectionRequest, service: SelectionServiceDep, request: Request,
+                     response: Response) -> JobCreated:
+    """Queue a deflector selection (the body of POST /api/selection) as a job: computed in a worker process with
+    progress; 422 names the field (sources and confirm_sources up to max_sources), 429 when the queue is full."""
+    created = service.create(config)
+    response.headers["Location"] = request.url_for("get_selection", selection_id=created.id).path
+    return created
+
+
+@router.get("/selections", response_model=SelectionJobList)
+def list_selections(service: SelectionServiceDep, page: PageDep) -> SelectionJobList:
+    """Selection jobs, newest first."""
+    return service.page(page.offset, page.limit)
+
+
+@router.get("/selections/{selection_id}", response_model=SelectionJob)
+def get_selection(selection_id: SelectionId, service: SelectionServiceDep) -> SelectionJob:
+    """A selection job's status, stage, progress, timestamps and error."""
+    return service.get(selection_id)
+
+
+@router.get("/selections/{selection_id}/result", response_model=Selection)
+def get_selection_result(selection_id: SelectionId, service: SelectionServiceDep) -> dict:
+    """The selection document (as POST /api/selection returns it) of a done selection; 409 until done."""
+    return service.result(selection_id)
+
+
+@router.delete("/selections/{selection_id}", response_model=JobDeletion, dependencies=[TokenDep],
+               responses=AUTH_RESPONSES)
+def delete_selection(selection_id: SelectionId, service: SelectionServiceDep) -> JobDeletion:
+    """Cancel a queued or running selection, or remove a finished one with its document."""
+    return service.delete(selection_id)
