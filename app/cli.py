@@ -333,13 +333,24 @@ def _run_study(args):
         return _print_json(document)
     print(f"study folder: {args.out} ({document['n_sources']} sources, {document['n_observations']} observations, "
           f"{document['timings_s']['total']:.0f} s)")
-    print(f"{'missing':<24}" + "".join(f"{'E%(' + format(k, 'g') + ')':>9}" for k in document["kappa"])
+    _print_study_table(document)
+
+
+def _print_study_table(document):
+    """The study's E%(kappa) table with the Wilson 95 % interval under each value, max |error| and its source."""
+    from core.products.compare import global_parameter_lines, interval_text
+
+    print(f"{'missing':<24}" + "".join(f"{'E%(' + format(k, 'g') + ')':>19}" for k in document["kappa"])
           + f"{'max [uas]':>12}{'zp [uas]':>11}{'E% raw':>8}  solver")
     for row in document["rows"]:
         solver = "converged" if row["converged"] else "NOT converged"
-        print(f"{row['label']:<24}" + "".join(f"{e:>9.3f}" for e in row["E_percent"])
+        print(f"{row['label']:<24}" + "".join(f"{e:>19.3f}" for e in row["E_percent"])
               + f"{row['max_abs_error']:>12.3f}{row['parallax_zero_point_uas']:>11.4f}"
               f"{row['E_percent_raw'][0]:>8.2f}  {solver} ({row['iterations']} it.)")
+        print(f"{'  95 % interval':<24}" + "".join(f"{interval_text(ci):>19}" for ci in row["E_percent_ci95"])
+              + f"  max at source {row['max_abs_error_source_id']} ({row['max_abs_error_parameter']})")
+        for line in global_parameter_lines(row.get("global_parameters", {})):
+            print(f"  {line}")
 
 
 def _run_analytic(args):
@@ -445,7 +456,8 @@ def _run_lens(args):
           f"(varies by {deflection['variation_uas']:.4g} uas; {source['n_transits']} transits)")
     print(f"  {'errors':<14}" + "".join(f"{name:>15}" for name in PARAMETERS))
     for model, errors in doc["errors"].items():
-        values = "".join(f"{errors[name]:>15.5g}" for name in PARAMETERS) if errors else "  not solvable (too few transits)"
+        values = ("".join(f"{errors[name]:>15.5g}" for name in PARAMETERS) if errors
+                  else "  not solvable (too few transits)")
         print(f"  {model:<14}" + values)
 
 

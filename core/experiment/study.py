@@ -69,8 +69,7 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
         rows.append({"label": label, "missing": list(truncation.missing),
                      "extra_deflectors": [e.to_dict() for e in truncation.extra_deflectors],
                      "bodies": [body.model_dump(mode="json") for body in truncation.bodies],
-                     "E_percent": doc["E_percent"], "max_abs_error": doc["max_abs_error"],
-                     "parallax_zero_point_uas": doc["parallax_zero_point_uas"], "E_percent_raw": doc["E_percent_raw"],
+                     **{key: doc[key] for key in ROW_STATISTICS}, **row_globals(doc),
                      "converged": doc["converged"], "iterations": doc["iterations"], "run": label})
         progress("write", (j + 1) / len(signs))
     clock.lap("statistics")
@@ -83,15 +82,28 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
     return document
 
 
+# The statistics of a truncation's stats.json that its study.json row repeats (docs/statistics.md).
+ROW_STATISTICS = ("E_percent", "E_percent_ci95", "max_abs_error", "max_abs_error_source_id", "max_abs_error_parameter",
+                  "parallax_zero_point_uas", "E_percent_raw", "E_percent_raw_ci95")
+
+
+def row_globals(doc):
+    """The fitted global parameters of a truncation's stats.json (none: an empty dict)."""
+    return {"global_parameters": doc["global_parameters"]} if "global_parameters" in doc else {}
+
+
 def write_table_csv(path, document):
     """study.csv: one row per truncation, E% per kappa as columns."""
     kappa = document["kappa"]
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["label", "missing", *(f"E_percent_{k:g}" for k in kappa), "max_abs_error_uas",
-                         "parallax_zero_point_uas", *(f"E_percent_raw_{k:g}" for k in kappa), "converged",
-                         "iterations"])
+        writer.writerow(["label", "missing", *(f"E_percent_{k:g}" for k in kappa),
+                         *(f"E_percent_{k:g}_ci95_{end}" for k in kappa for end in ("lo", "hi")), "max_abs_error_uas",
+                         "max_abs_error_source_id", "max_abs_error_parameter", "parallax_zero_point_uas",
+                         *(f"E_percent_raw_{k:g}" for k in kappa), "converged", "iterations"])
         for row in document["rows"]:
-            writer.writerow([row["label"], "+".join(row["missing"]), *row["E_percent"], row["max_abs_error"],
+            writer.writerow([row["label"], "+".join(row["missing"]), *row["E_percent"],
+                             *(v for pair in row["E_percent_ci95"] for v in pair), row["max_abs_error"],
+                             row["max_abs_error_source_id"], row["max_abs_error_parameter"],
                              row["parallax_zero_point_uas"], *row["E_percent_raw"], row["converged"],
                              row["iterations"]])

@@ -32,7 +32,7 @@ def most_affected(errors_a, errors_b, top=10):
     order = np.argsort(-worst, kind="stable")[:top]
 
     def values(row):
-        return {p: (None if np.isnan(v) else float(v)) for p, v in zip(PARAMETERS, row)}
+        return {p: (None if np.isnan(v) else float(v)) for p, v in zip(PARAMETERS, row, strict=True)}
 
     return [{"source_id": int(common[i]), "ra_deg": float(np.asarray(errors_a["ra_deg"])[ia[i]]),
              "dec_deg": float(np.asarray(errors_a["dec_deg"])[ia[i]]), "a": values(a[i]), "b": values(b[i])}
@@ -62,16 +62,38 @@ def summary_lines(stats):
     removed = stats.get("parallax_zero_point_removed", True)
     heading = "E% (zero-point removed)" if removed else "E% (zero-point kept)"
     lines = [f"sources {stats['n_sources']}, observations {stats['n_observations']}",
-             f"{'kappa [uas]':>12}{heading:>26}{'E% raw':>10}"]
-    lines += [f"{k:>12g}{e:>26.3f}{raw:>10.3f}" for k, e, raw in zip(stats["kappa"], stats["E_percent"],
-                                                                      stats["E_percent_raw"])]
-    lines.append(f"max |error| {stats['max_abs_error']:.4f} uas (raw {stats['max_abs_error_raw']:.4f}); "
+             f"{'kappa [uas]':>12}{heading:>26}{'95 % interval':>22}{'E% raw':>10}"]
+    intervals = stats.get("E_percent_ci95") or [None] * len(stats["kappa"])  # runs written before the intervals
+    lines += [f"{k:>12g}{e:>26.3f}{interval_text(ci):>22}{raw:>10.3f}"
+              for k, e, ci, raw in zip(stats["kappa"], stats["E_percent"], intervals, stats["E_percent_raw"],
+                                       strict=True)]
+    where = (f" at source {stats['max_abs_error_source_id']} ({stats['max_abs_error_parameter']})"
+             if "max_abs_error_source_id" in stats else "")
+    lines.append(f"max |error| {stats['max_abs_error']:.4f} uas{where} (raw {stats['max_abs_error_raw']:.4f}); "
                  f"parallax zero-point {stats['parallax_zero_point_uas']:.4f} uas")
+    lines += global_parameter_lines(stats.get("global_parameters", {}))
     lines.append(f"{'parameter':<16}{'median':>11}{'std':>11}{'max |.|':>11}")
     lines += [f"{name:<16}{s['median']:>11.4f}{s['std']:>11.4f}{s['max_abs']:>11.4f}"
               for name, s in stats["parameters"].items()]
     line = convergence_line(stats)
     return lines + ([line] if line else [])
+
+
+def interval_text(ci):
+    """'[lo, hi]' of a 95 % interval in percent ('' when the run has none)."""
+    return "" if ci is None else f"[{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def global_parameter_lines(parameters):
+    """One line per fitted global parameter of stats.json: value +- sigma and correlation, or 'not determined'."""
+    lines = []
+    for name, p in parameters.items():
+        if p.get("determined"):
+            lines.append(f"{name}: {p['value']:.6g} +- {p['sigma']:.3g} (formal, sigma_AL {p['sigma_al_uas']:g} uas; "
+                         f"correlation with the attitude {p['correlation_with_attitude']:.4f})")
+        else:
+            lines.append(f"{name}: not determined ({p.get('note', '')})")
+    return lines
 
 
 def convergence_line(stats):
@@ -80,7 +102,8 @@ def convergence_line(stats):
         return ""
     value, tolerance, n = stats["criterion_value_uas"], stats["tolerance_uas"], stats["iterations"]
     if stats["converged"]:
-        return f"solver converged in {n} iterations ({value:.2e} < {tolerance:.0e} uas: {stats['convergence_criterion']})"
+        return (f"solver converged in {n} iterations ({value:.2e} < {tolerance:.0e} uas: "
+                f"{stats['convergence_criterion']})")
     return (f"WARNING: the solver did NOT converge: it stopped at {n} iterations with {value:.2e} uas > "
             f"{tolerance:.0e} uas ({stats['convergence_criterion']}); raise max_iterations or the tolerance")
 
@@ -90,7 +113,7 @@ def format_comparison(doc):
     a, b = doc["labels"]
     lines = [f"A = {a} ({doc['n_sources'][0]} sources)   B = {b} ({doc['n_sources'][1]} sources)",
              f"{'kappa':>8}{'E% A':>10}{'E% B':>10}"]
-    lines += [f"{k:>8g}{ea:>10.3f}{eb:>10.3f}" for k, ea, eb in zip(doc["kappa"], *doc["E_percent"])]
+    lines += [f"{k:>8g}{ea:>10.3f}{eb:>10.3f}" for k, ea, eb in zip(doc["kappa"], *doc["E_percent"], strict=True)]
     lines.append(f"max |error| A {doc['max_abs_error'][0]:.4f}, B {doc['max_abs_error'][1]:.4f}")
     lines.append(f"{'parameter':<14}" + "".join(f"{k + ' ' + side:>13}" for k in SUMMARY_KEYS for side in "AB"))
     for name, (sa, sb) in doc["parameters"].items():

@@ -62,12 +62,14 @@ def write_errors_table(path, catalog, errors_uas, n_obs):
 
 
 def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=True, keep_parallax_zero_point=False,
-              extra=None):
+              extra=None, fitted_zero_point_uas=None):
     """Statistics, maps and the run folder from per-source errors (N, 5) in uas, uas/yr; returns stats.json.
 
     The frame rotation (orientation + spin) is fitted over the solvable sources and removed when
     `remove_frame`; the global parallax zero-point is removed where core.products.stats' rule allows it (enough sources
-    over the whole sky) unless `keep_parallax_zero_point`, and stats.json says which and why. `extra` holds
+    over the whole sky) unless `keep_parallax_zero_point`, and stats.json says which and why. The zero-point
+    removed is `fitted_zero_point_uas` (the solve's determined global parameter) where given, else the robust
+    estimate `parallax_zero_point_uas`. `extra` holds
     the run's own keys (config, n_observations, convergence, timings_s, ...), merged into the document.
     """
     started = time.perf_counter()
@@ -79,10 +81,11 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
         eps, omega, frame_free = np.zeros(3), np.zeros(3), errors_uas[solvable]
     zero_point = parallax_zero_point_decision(ra, dec, keep=keep_parallax_zero_point)
     removed = zero_point["parallax_zero_point_removed"]
-    stats = error_statistics(frame_free, remove_parallax_zero_point=removed)
+    stats = error_statistics(frame_free, remove_parallax_zero_point=removed, source_id=catalog.source_id[solvable],
+                             fitted_zero_point_uas=fitted_zero_point_uas)
     cleaned = frame_free.copy()
     if removed:
-        cleaned[:, 2] -= stats["parallax_zero_point_uas"]
+        cleaned[:, 2] -= stats["parallax_zero_point_uas"] if fitted_zero_point_uas is None else fitted_zero_point_uas
     run_dir.mkdir(parents=True, exist_ok=True)
     write_maps(run_dir / MAPS_FOLDER, mean_maps(ra, dec, cleaned))
     per_source = np.full_like(errors_uas, np.nan)

@@ -56,6 +56,54 @@ def e_percent(errors, kappa=KAPPA):
     return 100.0 * (worst.size - n_below) / worst.size
 
 
+# Two-sided 95 % normal quantile of the Wilson score interval.
+Z95 = 1.959963984540054
+
+
+def wilson_interval(k, n, z=Z95):
+    """Wilson score interval (lo, hi) of a binomial proportion k / n (Wilson 1927, JASA 22, 209), arrays or scalars.
+
+        centre = (p + z^2 / 2n) / (1 + z^2 / n),  half = z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n)
+
+    with p = k / n; it stays inside [0, 1] and is not empty at k = 0 or k = n (unlike the normal interval).
+    """
+    k = np.asarray(k, dtype=np.float64)
+    n = np.asarray(n, dtype=np.float64)
+    if np.any(n <= 0) or np.any(k < 0) or np.any(k > n):
+        raise ValueError("the Wilson interval needs 0 <= k <= n and n > 0")
+    p = k / n
+    denominator = 1.0 + z * z / n
+    centre = (p + z * z / (2.0 * n)) / denominator
+    half = z * np.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / denominator
+    lo = np.where(k == 0, 0.0, np.clip(centre - half, 0.0, 1.0))  # exact ends (no rounding past p)
+    hi = np.where(k == n, 1.0, np.clip(centre + half, 0.0, 1.0))
+    return (lo, hi) if lo.ndim else (float(lo), float(hi))
+
+
+def percent_ci95(percent, n):
+    """Wilson 95 % intervals [[lo, hi], ...] in percent of percentages `percent` of n sources."""
+    k = np.rint(np.asarray(percent, dtype=np.float64) * n / 100.0)
+    lo, hi = wilson_interval(k, n)
+    return [[float(100.0 * a), float(100.0 * b)] for a, b in zip(np.atleast_1d(lo), np.atleast_1d(hi), strict=True)]
+
+
+def e_percent_ci95(errors, kappa=KAPPA):
+    """The Wilson 95 % interval of every E%(kappa), in percent: [[lo, hi], ...] (len(kappa) pairs).
+
+    E% counts the n_kappa of n sources with an error >= kappa: a binomial proportion whose sampling error (which
+    sources the catalogue happened to draw) the interval states.
+    """
+    errors = as_error_array(errors)
+    return percent_ci95(e_percent(errors, kappa), errors.shape[0])
+
+
+def max_abs_error_at(errors):
+    """(row, parameter name) of the largest |error| over all sources and parameters of `errors` (n, 5)."""
+    errors = as_error_array(errors)
+    row, column = np.unravel_index(int(np.argmax(np.abs(errors))), errors.shape)
+    return int(row), PARAMETERS[int(column)]
+
+
 def parameter_summary(values):
     """Median, standard deviation (ddof=0), max |.|, quartiles q1 and q3 (linear interpolation), min and max."""
     values = _as_values(values)
@@ -93,7 +141,7 @@ def histograms(errors, floor=HISTOGRAM_FLOOR, bins_per_decade=HISTOGRAM_BINS_PER
     """
     errors = as_error_array(errors)
     result = {}
-    for name, column in zip(PARAMETERS, errors.T):
+    for name, column in zip(PARAMETERS, errors.T, strict=True):
         edges = symmetric_log_edges(np.max(np.abs(column)), floor, bins_per_decade)
         counts, _ = np.histogram(column, bins=edges)
         result[name] = {"edges": edges.tolist(), "counts": counts.tolist()}
@@ -173,26 +221,39 @@ def parallax_zero_point_decision(ra_rad, dec_rad, keep=False):
     return {"parallax_zero_point_removed": bool(applicable and not keep), "parallax_zero_point_note": reason}
 
 
-def error_statistics(errors, *, remove_parallax_zero_point=True, kappa=KAPPA):
+def error_statistics(errors, *, remove_parallax_zero_point=True, kappa=KAPPA, source_id=None,
+                     fitted_zero_point_uas=None):
     """The statistics block of stats.json for `errors` (n, 5) in uas and uas/yr.
 
-    `parallax_zero_point_uas` is always estimated from the raw parallax errors. "E_percent",
-    "max_abs_error", "parameters" and "histograms" use the errors with that zero-point subtracted from the
-    parallax column when `remove_parallax_zero_point` is true (else the raw errors); "E_percent_raw" and
-    "max_abs_error_raw" always use the raw errors. "max_abs_error" is over all parameters and sources.
+    `parallax_zero_point_uas` is always estimated from the raw parallax errors (robust location). The
+    zero-point subtracted when `remove_parallax_zero_point` is true is `fitted_zero_point_uas` (the solve's
+    global parameter) where given, else that estimate. "E_percent", "max_abs_error", "parameters" and
+    "histograms" use the errors after the subtraction (else the raw errors); "E_percent_raw" and
+    "max_abs_error_raw" always use the raw errors. "max_abs_error" is over all parameters and sources;
+    "max_abs_error_source_id" (from `source_id` (n,), else the row) and "max_abs_error_parameter" say where it
+    is, the "_raw" keys likewise; "E_percent_ci95" and "E_percent_raw_ci95" are Wilson 95 % intervals.
     """
     raw = as_error_array(errors)
     zero_point = parallax_zero_point_uas(raw[:, PARALLAX_COLUMN])
     corrected = raw.copy()
     if remove_parallax_zero_point:
-        corrected[:, PARALLAX_COLUMN] -= zero_point
+        corrected[:, PARALLAX_COLUMN] -= zero_point if fitted_zero_point_uas is None else float(fitted_zero_point_uas)
+    ids = np.arange(raw.shape[0]) if source_id is None else np.asarray(source_id)
+    row, parameter = max_abs_error_at(corrected)
+    row_raw, parameter_raw = max_abs_error_at(raw)
     return {
         "kappa": [float(k) for k in kappa],
         "E_percent": e_percent(corrected, kappa).tolist(),
+        "E_percent_ci95": e_percent_ci95(corrected, kappa),
         "max_abs_error": float(np.max(np.abs(corrected))),
+        "max_abs_error_source_id": int(ids[row]),
+        "max_abs_error_parameter": parameter,
         "E_percent_raw": e_percent(raw, kappa).tolist(),
+        "E_percent_raw_ci95": e_percent_ci95(raw, kappa),
         "max_abs_error_raw": float(np.max(np.abs(raw))),
+        "max_abs_error_raw_source_id": int(ids[row_raw]),
+        "max_abs_error_raw_parameter": parameter_raw,
         "parallax_zero_point_uas": zero_point,
-        "parameters": {name: parameter_summary(column) for name, column in zip(PARAMETERS, corrected.T)},
+        "parameters": {name: parameter_summary(column) for name, column in zip(PARAMETERS, corrected.T, strict=True)},
         "histograms": histograms(corrected),
     }

@@ -21,7 +21,9 @@ from core.products.stats import (
     symmetric_log_edges,
 )
 
-STATS_KEYS = {"kappa", "E_percent", "max_abs_error", "E_percent_raw", "max_abs_error_raw",
+STATS_KEYS = {"kappa", "E_percent", "max_abs_error", "E_percent_raw", "max_abs_error_raw", "E_percent_ci95",
+              "E_percent_raw_ci95", "max_abs_error_source_id", "max_abs_error_parameter",
+              "max_abs_error_raw_source_id", "max_abs_error_raw_parameter",
               "parallax_zero_point_uas", "parameters", "histograms"}
 SUMMARY_KEYS = {"median", "std", "max_abs", "q1", "q3", "min", "max"}
 
@@ -30,7 +32,8 @@ def designed_errors(counts, seed):
     """counts[j] sources whose worst |error| is exactly KAPPA[j] (random parameter and sign), plus
     counts[-1] sources below every kappa; all other entries are below KAPPA[0]."""
     rng = np.random.default_rng(seed)
-    worst = np.concatenate([np.full(c, k) for c, k in zip(counts[:-1], KAPPA)] + [np.full(counts[-1], 0.05)])
+    worst = np.concatenate([np.full(c, k) for c, k in zip(counts[:-1], KAPPA, strict=True)]
+                           + [np.full(counts[-1], 0.05)])
     errors = rng.uniform(-0.09, 0.09, size=(worst.size, 5))
     column = rng.integers(0, 5, size=worst.size)
     errors[np.arange(worst.size), column] = worst * rng.choice([-1.0, 1.0], size=worst.size)
@@ -84,7 +87,7 @@ def test_histograms_hold_every_source_on_a_fixed_symmetric_grid(n, log_scale, se
     errors = np.random.default_rng(seed).standard_cauchy(size=(n, 5)) * 10.0**log_scale
     result = histograms(errors)
     assert list(result) == list(PARAMETERS)
-    for name, column in zip(PARAMETERS, errors.T):
+    for name, column in zip(PARAMETERS, errors.T, strict=True):
         edges, counts = np.array(result[name]["edges"]), np.array(result[name]["counts"])
         assert counts.sum() == n and counts.size == edges.size - 1
         np.testing.assert_array_equal(edges, -edges[::-1])
