@@ -2,9 +2,9 @@
 
 One `core.experiment.study.run_study` over a uniform catalogue (every truncation of core.vocabulary.TRUNCATABLE: the
 effects of FULL left out, and the shipped minor bodies and star lens added to the generating model; plus the
-fictitious 1000-Jupiter-mass deflector at (0, 0, 100) au; attitude fitted) and one `core.experiment.analytic.run_analytic` of Jupiter on
-the same sources (same catalogue, size and seed) are computed in full into a scratch folder, then each run
-folder is reduced to what the dashboard and the API serve:
+fictitious 1000-Jupiter-mass deflector at (0, 0, 100) au; attitude fitted) and one
+`core.experiment.analytic.run_analytic` of Jupiter on the same sources (same catalogue, size and seed) are
+computed in full into a scratch folder, then each run folder is reduced to what the dashboard and the API serve:
 
 - stats.json, unchanged, plus `shipped_sources`, `shipped_selection` and `provenance` (the command line, the
   package versions, the git revision of the source tree and the wall time);
@@ -24,7 +24,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from datetime import datetime, timezone
+from datetime import datetime, UTC
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -75,7 +75,7 @@ def git_revision(root: Path = SOURCE_ROOT) -> dict:
 def provenance(argv: list[str]) -> dict:
     """What made a shipped run: the command line, package versions, git revision and time."""
     return {"command": shlex.join(["gaiarel", *argv]), "versions": package_versions(), "git": git_revision(),
-            "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds"), "host": platform.node()}
+            "created_at": datetime.now(UTC).isoformat(timespec="seconds"), "host": platform.node()}
 
 
 def top_source_rows(errors_path: Path, top: int):

@@ -8,6 +8,7 @@ transit-finding time (not part of (a)'s figure) and the peak resident memory (ru
 """
 
 import argparse
+from functools import partial
 import resource
 import sys
 import time
@@ -19,7 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from baseline import median_seconds  # noqa: E402
 
-from core.experiment.analytic import analytic_errors, infinite_limit_errors, named_deflector  # noqa: E402
+from core.experiment.analytic import analytic_errors, infinite_limit_errors  # noqa: E402
+from core.physics.deflectors import named_deflectors  # noqa: E402
 from core.survey.catalog import uniform_catalog  # noqa: E402
 from core.physics.ephemeris import default_ephemeris  # noqa: E402
 from core.physics.observer import GaiaLikeObserver  # noqa: E402
@@ -35,7 +37,7 @@ def main():
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     eph = default_ephemeris()
-    observer, jupiter = GaiaLikeObserver(eph), named_deflector(eph, "jupiter")
+    observer, (jupiter,) = GaiaLikeObserver(eph), named_deflectors(eph, "jupiter")
     t0, t1 = float(iso_to_jd("2014-01-01T00:00")), float(iso_to_jd("2019-01-01T00:00"))
     law = ScanningLaw(t0, t1)
     warm = uniform_catalog(10)
@@ -48,13 +50,13 @@ def main():
         tr = find_transits(law, catalog.unit_vectors(), t0, t1)
         transits_s = time.perf_counter() - tick
         seconds = median_seconds(
-            lambda: analytic_errors(truth, tr.source_index, tr.t_jd, tr.theta_rad, jupiter, observer), args.repeat)
+            partial(analytic_errors, truth, tr.source_index, tr.t_jd, tr.theta_rad, jupiter, observer), args.repeat)
         print(f"(a) {n:>9} sources {len(tr):>11} transits: {seconds:8.2f} s median of {args.repeat} "
               f"({1e9 * seconds / len(tr):.0f} ns/transit; find_transits {transits_s:.1f} s), "
               f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:.2f} GB")
     catalog = uniform_catalog(args.limit_sources)
     seconds = median_seconds(
-        lambda: infinite_limit_errors(catalog.ra_rad, catalog.dec_rad, jupiter, observer, t0, t1), args.repeat)
+        partial(infinite_limit_errors, catalog.ra_rad, catalog.dec_rad, jupiter, observer, t0, t1), args.repeat)
     print(f"(c) {args.limit_sources:>9} sources, 4 nodes/day: {seconds:8.2f} s median of {args.repeat}")
 
 

@@ -60,7 +60,8 @@ def main():
 
     print(f"{int(solvable.sum())} sources ({args.catalog}, seed {args.seed}), {args.scenario} mission "
           f"{mission_yr:.2f} yr, {transits.t_jd.size} transits; D_S median {np.median(d_s):.0f} pc, "
-          f"{int(clipped.sum())} with parallax < {fs.PARALLAX_FLOOR_MAS} mas set to {1000 / fs.PARALLAX_FLOOR_MAS:.0f} pc")
+          f"{int(clipped.sum())} with parallax < {fs.PARALLAX_FLOOR_MAS} mas set to "
+          f"{1000 / fs.PARALLAX_FLOOR_MAS:.0f} pc")
     print(f"parallax response g: median {np.median(g):.3f} (range {g.min():.3f} .. {g.max():.3f}); "
           f"quadratic q: median {np.median(q):.3f} yr^2; <M> = {fs.mass_moments_msun()[0]:.3f}, "
           f"<M^2>/<M> = {model.mass_weighted_mean_msun:.3f} M_sun")
@@ -87,8 +88,8 @@ def main():
           f"(sqrt {np.sqrt(np.median(a_pos)):.3g} uas), mean {np.mean(a_pos):.3g} uas^2; typical theta_E median "
           f"{np.sqrt(np.median(theta_e2)) / const.MAS:.3g} mas; background radius "
           f"{np.degrees(fs.BACKGROUND_RADIUS_RAD):g} deg")
-    print(f"\n(transits {t_transits:.1f} s, parallax response {t_response:.1f} s, counts and validity {t_counts:.1f} s, "
-          f"total {time.perf_counter() - started:.1f} s)")
+    print(f"\n(transits {t_transits:.1f} s, parallax response {t_response:.1f} s, "
+          f"counts and validity {t_counts:.1f} s, total {time.perf_counter() - started:.1f} s)")
 
 
 if __name__ == "__main__":

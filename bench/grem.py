@@ -7,6 +7,7 @@ model (monopoles, the four giant-planet quadrupoles, retarded time, relativistic
 """
 
 import argparse
+from functools import partial
 import sys
 from pathlib import Path
 
@@ -41,19 +42,19 @@ def main():
     observer_grid = state_grid(observer.state, t0, t1, eph)
     full = RelativityModel.full(eph)
     monopoles = full.without("quadrupoles")
-    print(f"{'observations':>12} {'model':>10} {'synthesis [s]':>14} {'ratio':>6} {'core.physics.grem [s]':>14} {'ratio':>6} "
-          f"{'theirs [s]':>11} {'max diff [uas]':>15}")
+    print(f"{'observations':>12} {'model':>10} {'synthesis [s]':>14} {'ratio':>6} "
+          f"{'core.physics.grem [s]':>14} {'ratio':>6} {'theirs [s]':>11} {'max diff [uas]':>15}")
     for n in args.sizes:
         k, t, x_obs = random_observations(eph, n)
         ra, dec = np.arctan2(k[:, 1], k[:, 0]), np.arcsin(k[:, 2])
         params = SourceParameters(ra, dec, np.zeros(n), np.zeros(n), np.zeros(n), 0.5 * (t0 + t1))
         transits = Transits(np.arange(n, dtype=np.int32), t, np.zeros(n, np.int8), np.zeros(n), np.zeros(n))
-        theirs = median_seconds(lambda: straightforward(kernel, k, t, x_obs), args.repeats)
+        theirs = median_seconds(partial(straightforward, kernel, k, t, x_obs), args.repeats)
         for label, model in (("monopoles", monopoles), ("FULL", full)):
             models = ModelSet.of([model], t0, t1, eph)
             synthesise(params, transits, models, law, observer_grid)  # warm-up: JIT cache
-            ours = median_seconds(lambda: synthesise(params, transits, models, law, observer_grid), args.repeats)
-            vectorised = median_seconds(lambda: model.light_direction(k, t, x_obs), args.repeats)
+            ours = median_seconds(partial(synthesise, params, transits, models, law, observer_grid), args.repeats)
+            vectorised = median_seconds(partial(model.light_direction, k, t, x_obs), args.repeats)
             # agreement of the light directions where a Gaia-like telescope looks (> 45 deg from the Sun, rays
             # outside every disc); closer to the Sun ERFA's sequential deflections depart from the 1PN sum
             # (monopoles only: ERFA has no quadrupoles)

@@ -53,7 +53,8 @@ FITTED_WITHOUT_PARALLAX = (0, 1, 3, 4)
 
 
 def single_deflector_model(deflector, retarded_time=True, quadrupole=False):
-    """GREM with `deflector` alone: its monopole, plus its J2 quadrupole if `quadrupole` (the documented model has none)."""
+    """GREM with `deflector` alone: its monopole, plus its J2 quadrupole if `quadrupole` (the documented model has
+    none)."""
     return RelativityModel(deflectors=(deflector,), quadrupoles=quadrupole, retarded_time=retarded_time)
 
 
@@ -122,8 +123,9 @@ def analytic_errors(params, source_index, t_jd, theta_rad, deflector, observer, 
     """Least-squares errors of every source from its AL observations (source index, TDB JD, scan angle rad).
 
     `quadrupole` adds the deflector's J2 to O (a giant planet left out of the solve takes its J2 with it: ~1 %
-    of the monopole a few radii off the limb). Observations are processed in blocks of CHUNK_ROWS in source order, and the per-source normal
-    equations summed with np.add.reduceat; the solves are batched. Returns an AnalyticSolution.
+    of the monopole a few radii off the limb). Observations are processed in blocks of CHUNK_ROWS in source
+    order, and the per-source normal equations summed with np.add.reduceat; the solves are batched. Returns an
+    AnalyticSolution.
     """
     model = single_deflector_model(deflector, retarded_time, quadrupole)
     n_sources = params.ra_rad.size
@@ -243,7 +245,7 @@ def infinite_limit_errors(ra_rad, dec_rad, deflector, observer, t_start_jd, t_en
     e_alpha, e_delta, l = normal_triad(np.asarray(ra_rad, dtype=float), np.asarray(dec_rad, dtype=float))
     delta = _regression_sums(np.ascontiguousarray(l), x_ob / d[:, None], weights, (deflector.radius_km / d) ** 2)
     errors = np.zeros(l.shape[:-1] + (5,))
-    for column, (row, e) in zip((0, 1, 3, 4), ((0, e_alpha), (0, e_delta), (1, e_alpha), (1, e_delta))):
+    for column, (row, e) in zip((0, 1, 3, 4), ((0, e_alpha), (0, e_delta), (1, e_alpha), (1, e_delta)), strict=True):
         errors[:, column] = dot(delta[:, row], e) / const.UAS
     return errors
 

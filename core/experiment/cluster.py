@@ -304,7 +304,9 @@ class DaskCluster:
         frame_normal = built["frame_normal"] if deflate else None
         solutions = []
         for j, sign in enumerate(signs):
-            report = (lambda f, j=j: progress("solve", (j + f) / len(signs)))
+            def report(f, j=j):
+                progress("solve", (j + f) / len(signs))
+
             solutions.append(chunks.pcg(j, sign, attitude, deflation, frame_normal, setup.config, report))
         parts = chunks.gather(_chunk_counts)
         solvable = np.concatenate([part[0] for part in parts])

@@ -10,8 +10,9 @@ around the body's direction e_oB(t) (seen from the observer, retarded time). A d
 once when l . e_oB(t) >= cos psi_L(t) at some t. That test is evaluated exactly on a uniform time grid fine
 enough that the cap moves by at most a quarter of its radius per step (the union of the grid's caps then
 misses < 1 % of the band's width), at the catalogue's sources and at the centres of an equal-area HEALPix
-grid whose pixels are at most half the smallest cap radius (healpy.query_disc finds the pixels of each cap). Where that would need more than MAX_NODES nodes or
-nside MAX_NSIDE the result is flagged `resolved: false` and the swept-band area
+grid whose pixels are at most half the smallest cap radius (healpy.query_disc finds the pixels of each cap).
+Where that would need more than MAX_NODES nodes or nside MAX_NSIDE the result is flagged `resolved: false` and
+the swept-band area
 
     A_band = int 2 sin(psi_L) |d e_oB / dt| dt  (+ the first cap)
 
@@ -49,7 +50,7 @@ SERIES_POINTS = 500
 def ever_inside_pixels(nside, centres, radius_rad):
     """Boolean map (npix,): pixel centres within radius_g of centre_g for some node g (healpy.query_disc)."""
     touched = np.zeros(hp.nside2npix(nside), dtype=bool)
-    for centre, radius in zip(centres, radius_rad):
+    for centre, radius in zip(centres, radius_rad, strict=True):
         touched[hp.query_disc(nside, centre, radius)] = True
     return touched
 
@@ -63,12 +64,12 @@ def ever_inside(directions, nside, centres, radius_rad):
     sorted_pixel = pixel[order]
     cos_radius = np.cos(radius_rad)
     out = np.zeros(len(directions), dtype=bool)
-    for centre, radius, cos_r in zip(centres, radius_rad, cos_radius):
+    for centre, radius, cos_r in zip(centres, radius_rad, cos_radius, strict=True):
         pixels = hp.query_disc(nside, centre, radius, inclusive=True)
         lo, hi = np.searchsorted(sorted_pixel, pixels), np.searchsorted(sorted_pixel, pixels, side="right")
         if not np.any(hi > lo):
             continue
-        candidates = order[np.concatenate([np.arange(a, b) for a, b in zip(lo, hi) if b > a])]
+        candidates = order[np.concatenate([np.arange(a, b) for a, b in zip(lo, hi, strict=True) if b > a])]
         out[candidates[directions[candidates] @ centre >= cos_r]] = True
     return out
 

@@ -24,10 +24,11 @@ from core.products.stats import KAPPA
 # Horizons/SBDB records of core/physics/data/minor_bodies.json; Vesta 17.2882 (VESTA20H, Konopliv et al.
 # 2014, Icarus 240, 103, as the GM 317288244969.3 m^3/s^2 of pyshtools' constants.Vesta).
 SOURCED_GM_KM3_S2 = {"ceres": 62.6284, "vesta": 17.2882, "pallas": 13.63, "hygiea": 5.833}
+SOURCED_GM_BY_RANK_KM3_S2 = tuple(SOURCED_GM_KM3_S2.values())
 MIN_RESOLVED_SOURCES = 20
 
 
-def rank_mass_law(gm_by_rank=tuple(SOURCED_GM_KM3_S2.values())):
+def rank_mass_law(gm_by_rank=SOURCED_GM_BY_RANK_KM3_S2):
     """(GM_1 km^3/s^2, beta) of GM_k = GM_1 k^-beta fitted in log-log to GMs sorted by rank (1, 2, ...)."""
     gm = np.sort(np.asarray(gm_by_rank, dtype=float))[::-1]
     slope, intercept = np.polyfit(np.log(np.arange(1, gm.size + 1)), np.log(gm), 1)

@@ -269,7 +269,9 @@ def solve_primaries(setup: Setup, signs, progress=no_progress, clock=None):
         deflation = deflation_space(system, pre, frame.restricted(pre.solvable))
     solutions = []
     for j, sign in enumerate(signs):
-        report = (lambda stage, f, j=j: progress(stage, (j + f) / len(signs)))
+        def report(stage, f, j=j):
+            progress(stage, (j + f) / len(signs))
+
         residual = residuals[j] if sign == 1.0 else sign * residuals[j]  # no copy in the common case
         solutions.append(solve(setup, system, residual, report, frame, pre, deflation))
     errors = np.stack([solution.source_uas for solution in solutions])

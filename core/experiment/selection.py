@@ -56,7 +56,8 @@ class SelectionConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     accuracy_uas: float = Field(ge=ACCURACY_UAS_RANGE[0], le=ACCURACY_UAS_RANGE[1], description="required accuracy "
-                                f"E, uas (uas/yr for proper motions), {ACCURACY_UAS_RANGE[0]:g}..{ACCURACY_UAS_RANGE[1]:g}")
+                                "E, uas (uas/yr for proper motions), "
+                                f"{ACCURACY_UAS_RANGE[0]:g}..{ACCURACY_UAS_RANGE[1]:g}")
     fraction: float = Field(gt=0, le=1, description="allowed fraction F of sources with an error >= E (0.01 = 1 %)")
     candidates: list[Literal[CANDIDATE_NAMES]] = Field(default_factory=lambda: list(CANDIDATE_NAMES),
                                                      description="candidate bodies")
@@ -65,8 +66,8 @@ class SelectionConfig(BaseModel):
     scenario: Literal[PRESET_NAMES] = Field("nominal", description="mission scenario (core.experiment.scenarios)")
     sources: int = Field(20_000, gt=0, le=5_000_000, description="sources of the analytic model")
     catalog: str = Field("gaia-bright", min_length=1, description="'gaia-bright', 'uniform' or a file path")
-    confirm_sources: int = Field(0, ge=0, le=5_000_000, description="sources of the global solve that confirms the borderline "
-                                 "candidates (0: no confirmation)")
+    confirm_sources: int = Field(0, ge=0, le=5_000_000, description="sources of the global solve that confirms "
+                                 "the borderline candidates (0: no confirmation)")
     borderline_factor: float = Field(3.0, ge=1, le=1e6, description="borderline: E%(E) within this factor of 100 F")
     seed: int = Field(0, ge=0, description="seed of the catalogue subset")
 

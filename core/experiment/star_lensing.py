@@ -79,7 +79,8 @@ class StarLensingConfig(ScanningLawConstants, ObservingPeriod):
     lens: Literal[STAR_LENS_NAMES] = Field("alpha-cen", description="a shipped lens (ignored when star is given)")
     star: UserStar | None = Field(None, description="a user star instead of the shipped lens")
     offset_arcsec: float = Field(10.0, gt=0, le=MAX_OFFSET_DEG * 3600, description="angular distance of the "
-                                 f"source from the lens's mass-weighted centre at the reference epoch, arcsec (<= {MAX_OFFSET_DEG:g} deg)")
+                                 "source from the lens's mass-weighted centre at the reference epoch, arcsec "
+                                 f"(<= {MAX_OFFSET_DEG:g} deg)")
     position_angle_deg: float = Field(0.0, ge=-360, le=360, description="position angle of the source from the "
                                       "lens, deg (north through east)")
     source_distance_pc: float | None = Field(None, gt=0, description="distance of the source, pc (null: infinity); "
@@ -93,8 +94,8 @@ class StarLensingConfig(ScanningLawConstants, ObservingPeriod):
     def _behind_the_lens(self):
         distance = self.lens_model().distance_pc
         if self.source_distance_pc is not None and self.source_distance_pc <= distance:
-            raise_field_errors(type(self).__name__, [("source_distance_pc", f"the source must lie behind the lens "
-                                                      f"({distance:.6g} pc), got {self.source_distance_pc:g} pc")], self)
+            reason = f"the source must lie behind the lens ({distance:.6g} pc), got {self.source_distance_pc:g} pc"
+            raise_field_errors(type(self).__name__, [("source_distance_pc", reason)], self)
         return self
 
     def lens_model(self) -> StarLens:
@@ -214,7 +215,7 @@ def run_star_lensing(config: StarLensingConfig, progress=None) -> dict:
 
 def _named(errors):
     """{parameter: error} (uas, uas/yr), or None for a source too poorly observed to be solved."""
-    return None if errors is None else dict(zip(PARAMETERS, map(float, errors)))
+    return None if errors is None else dict(zip(PARAMETERS, map(float, errors), strict=True))
 
 
 def fixed_attitude_errors(config, catalog, truth, law, lensing, start_jd, end_jd, eph):

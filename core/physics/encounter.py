@@ -98,7 +98,7 @@ def elongation_warning(elongation_deg, t_jd, label=None):
 def _occultation_warnings(model, k, t_jd, body_vectors):
     """One warning per body whose disc hides the source (ray behind it) at some sample."""
     warnings = []
-    for deflector, x_ob in zip(model.deflectors, body_vectors):
+    for deflector, x_ob in zip(model.deflectors, body_vectors, strict=True):
         behind = occulted(k, x_ob, deflector.radius_km)
         if behind.any():
             warnings.append(f"the source is behind the disc of {deflector.name} at {np.count_nonzero(behind)} of "
@@ -116,7 +116,7 @@ def _track_document(ra_deg, dec_deg, parallax_mas, pmra_mas_yr, pmdec_mas_yr, ep
     n = unit(k + sum(terms.values()))
     per_body = {}
     body_vectors = model.body_positions(t_jd, x_obs)
-    for name, x_ob in zip(model.body_names, body_vectors):
+    for name, x_ob in zip(model.body_names, body_vectors, strict=True):
         per_body[name] = {
             "psi_deg": np.degrees(angular_distance(k, x_ob)).tolist(),
             "deflection_mas": (np.linalg.norm(terms[name], axis=-1) / const.MAS).tolist(),

@@ -49,7 +49,7 @@ def default_kernel_path():
     return os.path.join(os.path.dirname(skyfield_data.__file__), "data", "de421.bsp")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def default_ephemeris():
     """The embedded default ephemeris, JPL DE421 (shared, read once)."""
     return Ephemeris(default_kernel_path())

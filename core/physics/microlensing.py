@@ -80,7 +80,7 @@ def static_state(position_km, t_jd):
     return np.broadcast_to(position_km, shape).copy(), np.zeros(shape)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def shipped_star_lenses():
     """The shipped lenses (core/physics/data/star_lenses.json), dict name -> StarLens."""
     data = json.loads(resources.files("core.physics").joinpath("data/star_lenses.json").read_text())

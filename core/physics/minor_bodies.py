@@ -116,7 +116,7 @@ def _read_data():
     return json.loads(resources.files("core.physics").joinpath("data/minor_bodies.json").read_text())
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def shipped_frame():
     """(sun_gm_au3_d2, obliquity_arcsec) of the shipped elements."""
     frame = _read_data()["frame"]
@@ -130,7 +130,7 @@ def elements_from(values: dict):
     return OsculatingElements(**{"mu_au3_d2": mu, "obliquity_arcsec": obliquity, **values})
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def shipped_minor_bodies():
     """The shipped minor bodies, dict name -> MinorBody, in the order of the data file."""
     data = _read_data()

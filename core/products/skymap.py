@@ -4,7 +4,8 @@ Maps: the mean error per pixel, one map per parameter of `core.products.stats.PA
 (nside 64, ~0.84 deg^2 per pixel), RING ordering, equatorial (ICRS) coordinates; empty pixels hold
 `healpy.UNSEEN`. With the number of sources per pixel, `degrade` gives the means at any coarser nside and
 `default_nside` the finest with enough sources per pixel. Drawing: Hammer-Aitoff projection with
-alpha = delta = 0 at the centre and alpha increasing to the left; x in [-2 sqrt 2, 2 sqrt 2], y in [-sqrt 2, sqrt 2] (the ellipse x^2 / 8 + y^2 / 2 <= 1).
+alpha = delta = 0 at the centre and alpha increasing to the left; x in [-2 sqrt 2, 2 sqrt 2], y in [-sqrt 2, sqrt 2]
+(the ellipse x^2 / 8 + y^2 / 2 <= 1).
 """
 
 from pathlib import Path
@@ -104,7 +105,7 @@ def write_maps(folder, maps, nside=NSIDE):
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, values in zip(PARAMETERS, maps):
+    for name, values in zip(PARAMETERS, maps, strict=True):
         path = folder / f"{name}.fits"
         hp.write_map(path, values, nest=False, dtype=np.float64, coord="C", column_names=[name],
                      column_units=[UNITS[name]], overwrite=True)

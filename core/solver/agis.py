@@ -102,7 +102,8 @@ def fit_frame(ra_rad, dec_rad, errors_uas, weights=None):
 
 def _rms(system, rr, b_src, b_att, x_src, x_att, nx_src, nx_att):
     """rms of the weighted observation residual r - J x from r^T W r - 2 x^T b + x^T N x (b = J^T W r)."""
-    square = rr - 2.0 * (np.sum(x_src * b_src) + np.sum(x_att * b_att)) + np.sum(x_src * nx_src) + np.sum(x_att * nx_att)
+    square = (rr - 2.0 * (np.sum(x_src * b_src) + np.sum(x_att * b_att))
+              + np.sum(x_src * nx_src) + np.sum(x_att * nx_att))
     return float(np.sqrt(max(square, 0.0) / max(system.source_index.shape[0], 1)))
 
 

@@ -15,7 +15,8 @@ from core.vocabulary import CHUNK_ROWS
 
 @dataclass
 class SourceParameters:
-    """Astrometric parameters of N sources at `epoch_jd`: ra, dec (rad), parallax (mas), mu_alpha*, mu_delta (mas/yr)."""
+    """Astrometric parameters of N sources at `epoch_jd`: ra, dec (rad), parallax (mas), mu_alpha*, mu_delta
+    (mas/yr)."""
 
     ra_rad: np.ndarray
     dec_rad: np.ndarray

@@ -213,7 +213,7 @@ def _grown(store, filled, capacity):
     """Columns of `capacity` rows holding the first `filled` rows of `store` (None: nothing yet)."""
     new = _columns(capacity)
     if store is not None:
-        for a, b in zip(new, store):
+        for a, b in zip(new, store, strict=True):
             a[:filled] = b[:filled]
     return new
 
@@ -225,7 +225,7 @@ def _batches(slots_per_chunk, max_slots):
     while bounds[-1] < len(cum):
         done = cum[bounds[-1] - 1] if bounds[-1] else 0
         bounds.append(max(int(np.searchsorted(cum, done + max_slots, side="right")), bounds[-1] + 1))
-    return list(zip(bounds[:-1], bounds[1:]))
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
 
 
 def find_transits(law, directions, t_start_jd, t_end_jd, *, progress=None, max_batch_slots=1 << 23):

@@ -7,7 +7,7 @@ come from `.without(effect, ...)` with effects named as in `EFFECTS`; extra (fic
 """
 
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -103,7 +103,8 @@ class RelativityModel:
     def effects(self):
         """The effects this model contains, named as in EFFECTS (extra bodies by their names, a multiple star by
         its group)."""
-        return tuple(dict.fromkeys(d.body for d in self.deflectors)) + (("quadrupoles",) if self.quadrupoles else ()) + (
+        bodies = tuple(dict.fromkeys(d.body for d in self.deflectors))
+        return bodies + (("quadrupoles",) if self.quadrupoles else ()) + (
             ("relativistic-aberration",) if self.relativistic_aberration else ())
 
     def without(self, *effects):
@@ -151,7 +152,7 @@ class RelativityModel:
     def deflection_terms(self, k, t_jd, x_obs_km):
         """Per-body deflection vectors (rad), dict name -> (..., 3), monopole plus quadrupole when on."""
         terms = {}
-        for d, x_ob in zip(self.deflectors, self.body_positions(t_jd, x_obs_km)):
+        for d, x_ob in zip(self.deflectors, self.body_positions(t_jd, x_obs_km), strict=True):
             dn = monopole_deflection(k, x_ob, d.gm_km3_s2)
             if self.quadrupoles and d.j2:
                 dn = dn + quadrupole_deflection(k, x_ob, d.gm_km3_s2, d.j2, d.j2_radius_km, d.pole)
@@ -180,7 +181,7 @@ class RelativityModel:
     def occulted(self, k, t_jd, x_obs_km):
         """True where a ray passes behind the disc of any deflector of the model (such data are unobservable)."""
         mask = np.zeros(np.broadcast_shapes(np.shape(k)[:-1], np.shape(t_jd)), dtype=bool)
-        for d, x_ob in zip(self.deflectors, self.body_positions(t_jd, x_obs_km)):
+        for d, x_ob in zip(self.deflectors, self.body_positions(t_jd, x_obs_km), strict=True):
             if d.radius_km > 0:
                 mask |= occulted(k, x_ob, d.radius_km)
         return mask

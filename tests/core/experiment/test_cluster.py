@@ -43,7 +43,7 @@ def _assert_same(got, expected):
     assert (got.solvable == expected.solvable).all() and (got.n_obs == expected.n_obs).all()
     assert (got.n_observations, got.n_occulted, got.knot_seconds) == (expected.n_observations,
                                                                       expected.n_occulted, expected.knot_seconds)
-    for a, b in zip(got.solutions, expected.solutions):
+    for a, b in zip(got.solutions, expected.solutions, strict=True):
         assert a.iterations == b.iterations and a.converged == b.converged
         assert np.abs(a.attitude_uas - b.attitude_uas).max() < TOLERANCE_UAS
 

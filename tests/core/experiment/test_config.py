@@ -1,5 +1,6 @@
 """RunConfig and ExtraDeflector: defaults, normalisation, JSON round trip, errors naming field and range,
-strict types, physical validation of extra deflectors, and the cost limits (core.experiment.cost) applied with a context."""
+strict types, physical validation of extra deflectors, and the cost limits (core.experiment.cost) applied with a
+context."""
 
 import pytest
 from pydantic import ValidationError

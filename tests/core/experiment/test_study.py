@@ -28,8 +28,9 @@ def _errors(folder):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    config = StudyConfig(only=["jupiter", "sun", "quadrupoles", "alpha-cen"], combinations=[["saturn", "uranus"], ["ceres", "pallas"]],
-                         extra_deflectors=[EXTRA], bodies=[ROCK], **COMMON)
+    config = StudyConfig(only=["jupiter", "sun", "quadrupoles", "alpha-cen"],
+                         combinations=[["saturn", "uranus"], ["ceres", "pallas"]], extra_deflectors=[EXTRA],
+                         bodies=[ROCK], **COMMON)
     return config, run_study(config, out), out
 
 

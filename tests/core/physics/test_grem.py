@@ -258,7 +258,7 @@ def test_removing_an_effect_changes_only_that_effect(eph, observer):
         assert _tangential(n_full - n_without - terms[body], k).max() < 1e-3 * UAS
     n_no_quad = full.without("quadrupoles").light_direction(k, t, x)
     quad = sum(quadrupole_deflection(k, x_ob, d.gm_km3_s2, d.j2, d.j2_radius_km, d.pole)
-               for d, x_ob in zip(full.deflectors, full.body_positions(t, x)) if d.j2)
+               for d, x_ob in zip(full.deflectors, full.body_positions(t, x), strict=True) if d.j2)
     assert _tangential(n_full - n_no_quad - quad, k).max() < 1e-3 * UAS
     # aberration switch leaves n untouched and changes s by at most (v/2c)^2
     s_full = full.observed_direction(k, t, x, v)

@@ -11,7 +11,8 @@ def test_observer_is_1p5e6_km_beyond_the_earth(eph, observer):
     x_e, _ = eph.state("earth", t)
     x_s, _ = eph.state("sun", t)
     np.testing.assert_allclose(np.linalg.norm(x - x_e, axis=-1), 1.5e6, rtol=1e-12)
-    away = np.sum((x - x_e) * (x_e - x_s), axis=-1) / np.linalg.norm(x - x_e, axis=-1) / np.linalg.norm(x_e - x_s, axis=-1)
+    away = (np.sum((x - x_e) * (x_e - x_s), axis=-1)
+            / np.linalg.norm(x - x_e, axis=-1) / np.linalg.norm(x_e - x_s, axis=-1))
     np.testing.assert_allclose(away, 1.0, atol=1e-12)
     speed = np.linalg.norm(v, axis=-1)
     assert 29.5 < speed.min() and speed.max() < 31.5

@@ -101,7 +101,7 @@ def test_written_maps_are_standard_healpix_fits(tmp_path):
     maps = mean_maps(*sources_at_pixel_centres(pixels, 1))
     paths = write_maps(tmp_path / "maps", maps, NSIDE)
     assert [p.name for p in paths] == [f"{name}.fits" for name in PARAMETERS]
-    for name, path, expected in zip(PARAMETERS, paths, maps):
+    for name, path, expected in zip(PARAMETERS, paths, maps, strict=True):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             values, header = hp.read_map(path, h=True, dtype=np.float64)

@@ -1,4 +1,5 @@
-"""The compiled synthesis pass against core.physics.grem's vectorised model, its quadrupole bound and its parallel path."""
+"""The compiled synthesis pass against core.physics.grem's vectorised model, its quadrupole bound and its parallel
+path."""
 
 from dataclasses import replace
 
@@ -29,7 +30,8 @@ def survey():
 
 
 def reference_angles(setup, transits, model, observer):
-    """Field angles from core.physics.grem's vectorised model and core.survey.scanning.field_angles, transit by transit."""
+    """Field angles from core.physics.grem's vectorised model and core.survey.scanning.field_angles, transit by
+    transit."""
     t = transits.t_jd
     x_obs, v_obs = observer.state(t)
     k = coordinate_direction(*setup.truth.take(transits.source_index), setup.truth.epoch_jd, t, x_obs)

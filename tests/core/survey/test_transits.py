@@ -123,17 +123,17 @@ def test_complete_against_brute_force(law, sources, transits):
     inside = [np.nonzero(np.abs(z_axis @ sources[first:first + 10].T) < math.sin(AC_HALF_WIDTH_RAD))
               for first in range(0, 200, 10)]
     k = np.concatenate([steps for steps, _ in inside])
-    src = np.concatenate([first + columns for first, (_, columns) in zip(range(0, 200, 10), inside)])
+    src = np.concatenate([first + columns for first, (_, columns) in zip(range(0, 200, 10), inside, strict=True)])
     phi = [np.arctan2(np.einsum("ij,ij->i", a[i, :, 1], sources[src]), np.einsum("ij,ij->i", a[i, :, 0], sources[src]))
            for i in (k, k + 1)]
     expected = set()
     for fov in (FOV_PRECEDING, FOV_FOLLOWING):
         eta = [(p - (1 - 2 * fov) * 0.5 * law.basic_angle_rad + math.pi) % (2 * math.pi) - math.pi for p in phi]
         cross = (eta[0] > 0) & (eta[1] <= 0) & (np.abs(eta[0]) < 0.1)
-        expected |= {(int(si), fov, int(ki)) for si, ki in zip(src[cross], k[cross])}
+        expected |= {(int(si), fov, int(ki)) for si, ki in zip(src[cross], k[cross], strict=True)}
     sel = (transits.source_index < 200) & (transits.t_jd >= t[0]) & (transits.t_jd < t[-1])
     step = np.searchsorted(t, transits.t_jd[sel], side="left") - 1  # t[step] < t_jd <= t[step + 1]
-    found = set(zip(transits.source_index[sel].tolist(), transits.fov[sel].tolist(), step.tolist()))
+    found = set(zip(transits.source_index[sel].tolist(), transits.fov[sel].tolist(), step.tolist(), strict=True))
     assert len(expected) > 150
     # a transit with |zeta| within one 10 s step of AC drift (1.7 arcsec) of the edge may differ
     assert len(found ^ expected) <= 1
