@@ -69,5 +69,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(HostAndOriginCheck, trusted_hosts=settings.trusted_hosts,
-                       allowed_origins=settings.cors_origins, always_trusted=(IN_PROCESS_HOST,))
+                       allowed_origins=settings.cors_origins, in_process_host=IN_PROCESS_HOST)
     return app

@@ -98,6 +98,8 @@ class JobState(BaseModel):
     finished_at: str | None
     error: str | None
     read_only: bool
+    damaged: str | None = Field(None, description="a file of the done job's folder that could not be read, and "
+                                "why: its results are not served (409 naming the file)")
 
 
 class RunPublic(JobState):

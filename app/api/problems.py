@@ -1,14 +1,17 @@
 """RFC 9457 problem details for every error the API returns."""
 
+import asyncio
 from http import HTTPStatus
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.routing import Match
+from tornado.web import HTTPError as TornadoHTTPError
 from starlette.exceptions import HTTPException
 
 from app.schemas import Problem, ProblemField
-from app.services.errors import InvalidInput, ServiceError
+from app.services.errors import DamagedArtefact, InvalidInput, ServiceError
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 
@@ -55,9 +58,38 @@ async def _on_service_error(request: Request, exc: ServiceError) -> JSONResponse
     return problem_response(request, exc.status, exc.detail, errors, headers=exc.headers)
 
 
+async def _on_damaged(request: Request, exc: DamagedArtefact) -> JSONResponse:
+    """A damaged file of a done job's folder: recorded on the job (listed as damaged), answered naming the file."""
+    job_id = request.path_params.get("run_id") or request.path_params.get("study_id")
+    if job_id is not None:
+        await asyncio.to_thread(request.app.state.run_service.store.mark_damaged, job_id, f"{exc.file}: {exc.reason}")
+    return await _on_service_error(request, DamagedArtefact(exc.file, exc.reason, job_id))
+
+
+HTTP_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
+def allowed_methods(request: Request) -> str:
+    """Every method some route of the app serves at the request's path (the Allow header of a 405)."""
+    def served(method: str) -> bool:
+        scope = {**request.scope, "method": method}
+        return any(route.matches(scope)[0] == Match.FULL for route in request.app.router.routes)
+
+    return ", ".join(method for method in HTTP_METHODS if served(method))
+
+
 async def _on_http_error(request: Request, exc: HTTPException) -> JSONResponse:
     detail = exc.detail if isinstance(exc.detail, str) else HTTPStatus(exc.status_code).phrase
-    return problem_response(request, exc.status_code, detail, headers=getattr(exc, "headers", None))
+    headers = getattr(exc, "headers", None)
+    if exc.status_code == 405:
+        headers = {**(headers or {}), "Allow": allowed_methods(request)}
+    return problem_response(request, exc.status_code, detail, headers=headers)
+
+
+async def _on_tornado_error(request: Request, exc) -> JSONResponse:
+    """Panel's dashboard handlers raise tornado's HTTPError (an unknown /components/... path: 404)."""
+    status = exc.status_code if 400 <= exc.status_code < 600 else 500
+    return problem_response(request, status, exc.log_message or HTTPStatus(status).phrase)
 
 
 async def _on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
@@ -84,6 +116,8 @@ def install_problem_handlers(app: FastAPI) -> None:
     """Render validation, service, HTTP and unexpected errors as problem details, and document them so."""
     app.openapi = _openapi_with_problem_media_type(app)
     app.add_exception_handler(RequestValidationError, _on_validation_error)
+    app.add_exception_handler(DamagedArtefact, _on_damaged)
     app.add_exception_handler(ServiceError, _on_service_error)
     app.add_exception_handler(HTTPException, _on_http_error)
+    app.add_exception_handler(TornadoHTTPError, _on_tornado_error)
     app.add_exception_handler(Exception, _on_unexpected_error)

@@ -52,7 +52,8 @@ CREATE TABLE IF NOT EXISTS runs (
     name TEXT,
     stage_progress REAL,
     iteration INTEGER,
-    converged INTEGER
+    converged INTEGER,
+    damaged TEXT
 );
 """
 # Columns added since the first release of the table: (name, declaration), added to an older file on start-up.
@@ -64,6 +65,7 @@ _ADDED_COLUMNS = (
     ("stage_progress", "REAL"),
     ("iteration", "INTEGER"),
     ("converged", "INTEGER"),
+    ("damaged", "TEXT"),
 )
 _INDEXES = """
 CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, created_at);
@@ -140,6 +142,7 @@ class RunRecord:
     stage_progress: float | None = None  # 0..1 within the current stage
     iteration: int | None = None  # solver iterations so far while in the solve stage
     converged: bool | None = None  # whether the solve converged, once done
+    damaged: str | None = None  # a file of the done job's folder that could not be read, and why
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> "RunRecord":
@@ -150,7 +153,7 @@ class RunRecord:
             finished_at=row["finished_at"], error=row["error"], read_only=bool(row["read_only"]),
             kind=row["kind"], study_id=row["study_id"], label=row["label"], name=row["name"],
             stage_progress=row["stage_progress"], iteration=row["iteration"],
-            converged=None if converged is None else bool(converged),
+            converged=None if converged is None else bool(converged), damaged=row["damaged"],
         )
 
 
@@ -163,6 +166,7 @@ class ReadOnlyEntry(NamedTuple):
     study_id: str | None = None
     label: str | None = None
     converged: bool | None = None
+    damaged: str | None = None  # its stats.json could not be read: listed, its results answer 409
 
 
 class StudyRun(NamedTuple):
@@ -354,6 +358,11 @@ class RunStore:
                 conn.execute("DELETE FROM runs WHERE study_id = ? AND read_only = 0", (run_id,))
         return cursor.rowcount == 1
 
+    def mark_damaged(self, run_id: str, what: str) -> None:
+        """Record that a file of a done job's folder could not be read (`what`: the file and why)."""
+        with self._connect() as conn:
+            conn.execute("UPDATE runs SET damaged = ? WHERE id = ? AND status = 'done'", (what[:500], run_id))
+
     def recover_interrupted(self, requeue: bool, reason: str) -> list[str]:
         """Fail (or re-queue) every run left running, recording the reason; returns their ids."""
         with self._transaction() as conn:
@@ -381,12 +390,13 @@ class RunStore:
             conn.executemany("DELETE FROM runs WHERE id = ?", [(run_id,) for run_id in stale])
             conn.executemany(
                 "INSERT INTO runs (id, config, status, stage, progress, stage_progress, created_at, started_at, "
-                "finished_at, read_only, kind, study_id, label, converged) "
-                "VALUES (?, ?, 'done', 'done', 1, 1, ?, ?, ?, 1, ?, ?, ?, ?) "
+                "finished_at, read_only, kind, study_id, label, converged, damaged) "
+                "VALUES (?, ?, 'done', 'done', 1, 1, ?, ?, ?, 1, ?, ?, ?, ?, ?) "
                 "ON CONFLICT (id) DO UPDATE SET config = excluded.config, created_at = excluded.created_at, "
                 "started_at = excluded.started_at, finished_at = excluded.finished_at, kind = excluded.kind, "
-                "study_id = excluded.study_id, label = excluded.label, converged = excluded.converged "
+                "study_id = excluded.study_id, label = excluded.label, converged = excluded.converged, "
+                "damaged = excluded.damaged "
                 "WHERE runs.read_only = 1",
                 [(run_id, json.dumps(e.config), e.finished_at, e.finished_at, e.finished_at, e.kind, e.study_id,
-                  e.label, e.converged) for run_id, e in entries.items()],
+                  e.label, e.converged, e.damaged) for run_id, e in entries.items()],
             )

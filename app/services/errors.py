@@ -27,6 +27,20 @@ class Conflict(ServiceError):
     title = "Conflict"
 
 
+class DamagedArtefact(ServiceError):
+    """A file of a done job's folder cannot be read (truncated, not JSON or FITS, missing keys); `file` names it
+    relative to the folder."""
+
+    status = 409
+    title = "Conflict"
+
+    def __init__(self, file: str, reason: BaseException | str, job: str | None = None):
+        self.file, self.job = file, job
+        self.reason = reason if isinstance(reason, str) else f"{type(reason).__name__}: {' '.join(str(reason).split())}"
+        what = f"{job}: " if job else ""
+        super().__init__(f"{what}{file} is damaged and is not served ({self.reason[:300]})")
+
+
 class InvalidInput(ServiceError):
     """Input that passed the schema but not the service's checks; each (loc, msg) of `fields` names a field."""
 

@@ -9,6 +9,8 @@ sources per nside-64 pixel and the proper motions of the table's rows.
 """
 
 import io
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -18,7 +20,7 @@ import numpy as np
 from astropy.table import Table
 
 from app.schemas import ErrorQuery, ErrorTable, SkyMap, SourceDetail
-from app.services.errors import InvalidInput, NotFound
+from app.services.errors import DamagedArtefact, InvalidInput, NotFound, ServiceError
 from core.physics.time import iso_to_jd, jd_to_julian_epoch
 from core.products import runfolder
 from core.products.skymap import NSIDE, UNITS, default_nside, degrade, pixel_counts
@@ -40,6 +42,17 @@ class RunIndex:
     proper_motions: np.ndarray | None
 
 
+@contextmanager
+def reading(file: str) -> Iterator[None]:
+    """Any failure to read or use `file` (its name in the run folder) is a DamagedArtefact naming it."""
+    try:
+        yield
+    except ServiceError:
+        raise
+    except Exception as exc:
+        raise DamagedArtefact(file, exc) from exc
+
+
 def _finite_rows(table) -> np.ndarray:
     return np.all([np.isfinite(np.asarray(table[name], dtype=np.float64)) for name in ERROR_COLUMNS], axis=0)
 
@@ -58,24 +71,45 @@ def _catalogue_index(catalog: str, sources: int, seed: int) -> tuple[np.ndarray,
 def _run_index(folder: str, stamp: float) -> RunIndex:
     """The RunIndex of a run folder (cached per folder and stats.json modification time `stamp`): counts from
     the table's solved rows when it holds all of them, else from the regenerated catalogue."""
-    stats = runfolder.read_stats(folder)
-    table = runfolder.read_errors(folder)
-    solved = _finite_rows(table)
-    complete = np.count_nonzero(solved) == stats.get("n_sources")
-    has_pm = set(PROPER_MOTION_COLUMNS) <= set(table.colnames)
-    counts = pixel_counts(np.radians(table["ra_deg"][solved]), np.radians(table["dec_deg"][solved])) if complete \
-        else None
+    with reading(runfolder.STATS_FILE):
+        stats = runfolder.read_stats(folder)
+        config = stats["config"]
+        n_sources = stats.get("n_sources")
+    with reading(runfolder.ERRORS_FILE):
+        table = runfolder.read_errors(folder)
+        solved = _finite_rows(table)
+        complete = np.count_nonzero(solved) == n_sources
+        has_pm = set(PROPER_MOTION_COLUMNS) <= set(table.colnames)
+        counts = pixel_counts(np.radians(table["ra_deg"][solved]), np.radians(table["dec_deg"][solved])) \
+            if complete else None
+        source_ids = np.asarray(table["source_id"])
     if complete and has_pm:
         return RunIndex(counts, None)
-    config = stats["config"]
-    catalogue_counts, ids, proper_motions = _catalogue_index(config["catalog"], config["sources"], config["seed"])
-    rows = None if has_pm else proper_motions[np.searchsorted(ids, np.asarray(table["source_id"]))]
+    with reading(runfolder.STATS_FILE):  # its config regenerates the catalogue
+        catalogue_counts, ids, proper_motions = _catalogue_index(config["catalog"], config["sources"],
+                                                                 config["seed"])
+    with reading(runfolder.ERRORS_FILE):
+        rows = None if has_pm else proper_motions[np.searchsorted(ids, source_ids)]
     return RunIndex(catalogue_counts if counts is None else counts, rows)
 
 
 def run_index(folder: Path) -> RunIndex:
     """The (cached) RunIndex of a done run's folder."""
     return _run_index(str(folder), runfolder.stats_path(folder).stat().st_mtime)
+
+
+def map_name(parameter: str) -> str:
+    """A parameter's map file, relative to the run folder."""
+    return runfolder.map_path("", parameter).as_posix()
+
+
+def read_map(folder: Path, parameter: str) -> np.ndarray:
+    """A parameter's nside-64 map of a run folder; DamagedArtefact naming the file unless it reads as one."""
+    with reading(map_name(parameter)):
+        values = np.asarray(runfolder.read_parameter_map(folder, parameter), dtype=np.float64)
+        if values.shape != (hp.nside2npix(NSIDE),):
+            raise ValueError(f"{values.size} pixels, not the {hp.nside2npix(NSIDE)} of nside {NSIDE}")
+    return values
 
 
 def check_nside(nside: int | None, field: tuple) -> None:
@@ -90,7 +124,8 @@ def sky_map(folder: Path, stats: dict, parameter: str, nside: int | None) -> Sky
     check_nside(nside, ("query", "nside"))
     counts64 = run_index(folder).counts
     nside = nside or default_nside(counts64)
-    values, counts = degrade(runfolder.read_parameter_map(folder, parameter), counts64, nside)
+    with reading(map_name(parameter)):
+        values, counts = degrade(read_map(folder, parameter), counts64, nside)
     empty = (values == hp.UNSEEN) | ~np.isfinite(values)
     out = values.astype(object)
     out[empty] = None
@@ -113,10 +148,9 @@ def _selection(table, query: ErrorQuery) -> np.ndarray:
     return keep
 
 
-def _columns(folder: Path, table, rows: np.ndarray) -> dict[str, np.ndarray]:
-    """The table's columns at `rows` (indices), with the proper motions added from the index where missing."""
+def _columns(table, rows: np.ndarray, proper_motions: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The table's columns at `rows` (indices), with the proper motions (of the run index) added where missing."""
     columns = {name: np.asarray(table[name][rows]) for name in table.colnames}
-    proper_motions = run_index(folder).proper_motions
     if proper_motions is not None:
         at = list(columns).index("parallax_mas") + 1
         items = list(columns.items())
@@ -142,8 +176,12 @@ def _check_filters(query: ErrorQuery) -> None:
 def selected_rows(folder: Path, query: ErrorQuery) -> dict[str, np.ndarray]:
     """The errors table's rows that pass the query's filters, as columns (all of them, no paging)."""
     _check_filters(query)
-    table = Table.read(runfolder.errors_path(folder), memmap=True)
-    return _columns(folder, table, np.flatnonzero(_selection(table, query)))
+    with reading(runfolder.ERRORS_FILE):
+        table = Table.read(runfolder.errors_path(folder), memmap=True)
+        rows = np.flatnonzero(_selection(table, query))
+    index = run_index(folder)
+    with reading(runfolder.ERRORS_FILE):
+        return _columns(table, rows, index.proper_motions)
 
 
 def _plain(values: np.ndarray) -> list:
@@ -188,7 +226,8 @@ def source(folder: Path, stats: dict, source_id: int) -> SourceDetail:
         raise NotFound(f"the errors table of this run does not hold source {source_id} (a shipped table keeps "
                        f"only the most affected sources)")
     row = {name: _plain(values[:1])[0] for name, values in columns.items()}
-    start, end = (float(jd_to_julian_epoch(iso_to_jd(stats["config"][key]))) for key in ("start", "end"))
+    with reading(runfolder.STATS_FILE):
+        start, end = (float(jd_to_julian_epoch(iso_to_jd(stats["config"][key]))) for key in ("start", "end"))
     return SourceDetail(**{name: row[name] for name in SourceDetail.model_fields if name in row},
                         epoch_jyear=0.5 * (start + end), start_jyear=start, end_jyear=end,
                         errors={name: row[f"d_{name}"] for name in PARAMETERS})

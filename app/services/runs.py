@@ -13,9 +13,10 @@ from app.jobs.store import (
     ACTIVE_STATUSES, LABEL_RE, ReadOnlyEntry, RunRecord, RunStore, is_valid_run_id, run_path, study_run_id,
 )
 from app.jobs.workers import JobManager, is_analytic
-from app.schemas import AnalyticCreate, JobState, RunCreate, RunCreated, RunDeletion, RunList, RunPublic
+from app.schemas import AnalyticCreate, JobState, RunCreate, RunCreated, RunDeletion, RunList, RunPublic, Stats
 from pydantic import ValidationError
 
+from app.services import results
 from app.services.errors import Conflict, InvalidInput, NotFound, QueueFull
 from app.settings import Settings
 from core.products import runfolder
@@ -42,9 +43,18 @@ def _read_json(path: Path) -> dict | None:
     try:
         document = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        log.warning("skipping precomputed %s: %s", path.parent.name, exc)
+        log.warning("precomputed %s: %s is damaged: %s", path.parent.name, path.name, exc)
         return None
     return document if isinstance(document, dict) else None
+
+
+def read_json_document(path: Path) -> dict:
+    """A job folder's JSON document (stats.json, study.json); DamagedArtefact naming it unless a JSON object."""
+    with results.reading(path.name):
+        document = json.loads(path.read_text())
+        if not isinstance(document, dict):
+            raise ValueError(f"a JSON object was expected, got {type(document).__name__}")
+    return document
 
 
 def _stamp(path: Path) -> str:
@@ -65,7 +75,10 @@ def precomputed_entries(folder: Path) -> dict[str, ReadOnlyEntry]:
             continue
         if runfolder.stats_path(child).is_file():
             stats = _read_json(runfolder.stats_path(child))
-            if stats is not None:
+            if stats is None:  # listed as damaged: its results answer 409 naming the file
+                entries[child.name] = ReadOnlyEntry({}, _stamp(runfolder.stats_path(child)),
+                                                    damaged=f"{runfolder.STATS_FILE}: not a readable JSON object")
+            else:
                 config = stats.get("config")
                 entries[child.name] = ReadOnlyEntry(config if isinstance(config, dict) else {},
                                                     _stamp(runfolder.stats_path(child)), converged=_converged(stats))
@@ -168,17 +181,22 @@ class RunService:
         raise Conflict(f"{record.kind} {record.id} changed state; retry")
 
     def stats(self, run_id: str) -> dict:
-        """The stats.json document of a done run."""
-        return json.loads(self._artefact(run_id, runfolder.stats_path).read_text())
+        """The stats.json document of a done run (DamagedArtefact unless it fits the Stats schema)."""
+        document = self.folder_and_stats(run_id)[1]
+        with results.reading(runfolder.STATS_FILE):
+            Stats.model_validate(document)
+        return document
 
     def folder_and_stats(self, run_id: str) -> tuple[Path, dict]:
-        """The folder and stats.json document of a done run."""
+        """The folder and stats.json document of a done run (DamagedArtefact unless it is a JSON object)."""
         path = self._artefact(run_id, runfolder.stats_path)
-        return path.parent, json.loads(path.read_text())
+        return path.parent, read_json_document(path)
 
     def map_file(self, run_id: str, parameter: str) -> Path:
-        """Path of a done run's HEALPix map of one parameter."""
-        return self._artefact(run_id, lambda folder: runfolder.map_path(folder, parameter))
+        """Path of a done run's HEALPix map of one parameter, once read back whole (DamagedArtefact otherwise)."""
+        path = self._artefact(run_id, lambda folder: runfolder.map_path(folder, parameter))
+        results.read_map(path.parent.parent, parameter)
+        return path
 
     def _record(self, run_id: str) -> RunRecord:
         record = self.store.get(run_id, kind="run") if is_valid_run_id(run_id) else None

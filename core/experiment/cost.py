@@ -146,6 +146,8 @@ def cost_problems(config, limits: CostLimits) -> list[tuple[str, str]]:
     if config.max_iterations > limits.max_iterations:
         problems.append(("max_iterations", f"Input should be less than or equal to {limits.max_iterations} "
                                            f"(limit max_iterations), got {config.max_iterations}"))
+    if config.sources > limits.max_sources:
+        return problems  # no estimate of a run refused for its size (an integer past 1e308 has no float)
     cost = estimate_cost(config)
     if cost.span_days > limits.max_span_days:
         problems.append(("end", f"the period start..end is {cost.span_days:.0f} days; at most "

@@ -4,12 +4,13 @@ from fastapi import APIRouter, Request, Response
 
 from app.api.deps import RunServiceDep, TokenDep
 from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.api.strict import strict_body
 from app.schemas import AnalyticCreate, RunCreated
 
 router = APIRouter(prefix="/analytic", tags=["runs"], responses=PROBLEM_RESPONSES)
 
 
-@router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep],
+@router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep, strict_body(AnalyticCreate)],
              responses=AUTH_RESPONSES | QUEUE_RESPONSES)
 def create_analytic_run(run: AnalyticCreate, service: RunServiceDep, request: Request,
                         response: Response) -> RunCreated:

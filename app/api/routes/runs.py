@@ -7,9 +7,21 @@ from fastapi.responses import FileResponse
 
 from app.api.deps import PageDep, RunServiceDep, TokenDep
 from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.api.strict import strict_body
 from app.jobs.store import RUN_ID_RE
-from app.schemas import (ErrorQuery, ErrorTable, MapParameter, RunCreate, RunCreated, RunDeletion, RunList, RunPublic,
-                         SkyMap, SourceDetail, Stats)
+from app.schemas import (
+    ErrorQuery,
+    ErrorTable,
+    MapParameter,
+    RunCreate,
+    RunCreated,
+    RunDeletion,
+    RunList,
+    RunPublic,
+    SkyMap,
+    SourceDetail,
+    Stats,
+)
 from app.services import results
 
 router = APIRouter(prefix="/runs", tags=["runs"], responses=PROBLEM_RESPONSES)
@@ -17,7 +29,7 @@ router = APIRouter(prefix="/runs", tags=["runs"], responses=PROBLEM_RESPONSES)
 RunId = Annotated[str, Path(pattern=f"^{RUN_ID_RE.pattern}$", description="run id (uuid hex or precomputed name)")]
 
 
-@router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep],
+@router.post("", status_code=202, response_model=RunCreated, dependencies=[TokenDep, strict_body(RunCreate)],
              responses=AUTH_RESPONSES | QUEUE_RESPONSES)
 def create_run(run: RunCreate, service: RunServiceDep, request: Request, response: Response) -> RunCreated:
     """Queue a catalogue-error run (the fields of `gaiarel solve`).

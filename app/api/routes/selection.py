@@ -9,6 +9,7 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import PageDep, SelectionServiceDep, SettingsDep, TokenDep
 from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.api.strict import strict_body
 from app.jobs.store import RUN_ID_RE
 from app.schemas import SERVED_BODIES_DESCRIPTION, JobCreated, JobDeletion, SelectionJob, SelectionJobList
 from app.services import selection as service
@@ -111,7 +112,8 @@ class CrossSection(BaseModel):
     series: CrossSectionSeries
 
 
-@router.post("/selection", response_model=Selection, dependencies=[TokenDep], responses=AUTH_RESPONSES)
+@router.post("/selection", response_model=Selection, dependencies=[TokenDep, strict_body(SelectionRequest)],
+             responses=AUTH_RESPONSES)
 def post_selection(config: SelectionRequest, settings: SettingsDep) -> dict:
     """Rank the candidate bodies by E%(E) from the analytic model and return the minimal set a model must
     contain so that at most `fraction` of the sources have an error >= `accuracy_uas`; borderline candidates
@@ -120,7 +122,8 @@ def post_selection(config: SelectionRequest, settings: SettingsDep) -> dict:
     return service.selection(config, settings.max_sources)
 
 
-@router.post("/cross-section", response_model=CrossSection, dependencies=[TokenDep], responses=AUTH_RESPONSES)
+@router.post("/cross-section", response_model=CrossSection,
+             dependencies=[TokenDep, strict_body(CrossSectionRequest)], responses=AUTH_RESPONSES)
 def post_cross_section(config: CrossSectionRequest, settings: SettingsDep) -> dict:
     """A body's 2 m / |x_oB(t)| over the mission and the fractions of the sky and of a catalogue whose
     deflection exceeds `level_uas` at least once."""
@@ -150,7 +153,8 @@ class StarLensing(BaseModel):
     timings_s: dict[str, float]
 
 
-@router.post("/star-lensing", response_model=StarLensing, dependencies=[TokenDep], responses=AUTH_RESPONSES)
+@router.post("/star-lensing", response_model=StarLensing, dependencies=[TokenDep, strict_body(StarLensingConfig)],
+             responses=AUTH_RESPONSES)
 def post_star_lensing(config: StarLensingConfig, settings: SettingsDep) -> dict:
     """A shipped lens (alpha-cen) or a user star deflecting a source at `offset_arcsec` and `position_angle_deg`
     from it at `source_distance_pc`: the deflection over the period and the position, parallax and
@@ -161,7 +165,8 @@ def post_star_lensing(config: StarLensingConfig, settings: SettingsDep) -> dict:
 SelectionId = Annotated[str, Path(pattern=f"^{RUN_ID_RE.pattern}$", description="selection id (uuid hex)")]
 
 
-@router.post("/selections", status_code=202, response_model=JobCreated, dependencies=[TokenDep],
+@router.post("/selections", status_code=202, response_model=JobCreated,
+             dependencies=[TokenDep, strict_body(SelectionRequest)],
              responses=AUTH_RESPONSES | QUEUE_RESPONSES)
 def create_selection(config: SelectionRequest, service: SelectionServiceDep, request: Request,
                      response: Response) -> JobCreated:

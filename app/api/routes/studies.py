@@ -7,6 +7,7 @@ from fastapi import APIRouter, Path, Request, Response
 
 from app.api.deps import PageDep, StudyServiceDep, TokenDep
 from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.api.strict import strict_body
 from app.jobs.store import RUN_ID_RE
 from app.schemas import StudyCreate, StudyCreated, StudyDeletion, StudyList, StudyPublic
 
@@ -15,7 +16,7 @@ router = APIRouter(prefix="/studies", tags=["studies"], responses=PROBLEM_RESPON
 StudyId = Annotated[str, Path(pattern=f"^{RUN_ID_RE.pattern}$", description="study id (uuid hex or shipped name)")]
 
 
-@router.post("", status_code=202, response_model=StudyCreated, dependencies=[TokenDep],
+@router.post("", status_code=202, response_model=StudyCreated, dependencies=[TokenDep, strict_body(StudyCreate)],
              responses=AUTH_RESPONSES | QUEUE_RESPONSES)
 def create_study(study: StudyCreate, service: StudyServiceDep, request: Request, response: Response) -> StudyCreated:
     """Queue a study (the fields of `gaiarel study`: those of a run plus `only` and `combinations`).
