@@ -1,5 +1,5 @@
 """The `gaiarel` command line, the one owner of every command: limb, track, encounter, solve, study,
-analytic, compare, select, cross-section, serve and precompute.
+analytic, compare, select, cross-section, lens, serve, precompute and reproduce.
 
 The options of track, encounter, solve, study and analytic are generated from the pydantic models that the
 REST API validates with too (`TrackQuery`, `EncounterQuery`, `RunConfig`, `StudyConfig`, `AnalyticConfig`):
@@ -21,6 +21,10 @@ from core.errors import FieldError
 
 DASK_SCHEDULER_VARIABLE = "GAIAREL_DASK_SCHEDULER"
 HIDDEN_MAX_SOURCES = 5_000_000  # the CLI's own ceiling (--max-sources, hidden); services configure theirs
+
+
+class NotReproduced(Exception):
+    """`gaiarel reproduce` found a difference beyond its tolerances (exit status 1)."""
 
 
 class UsageError(Exception):
@@ -504,6 +508,40 @@ def _add_precompute(sub, argv):
     p.set_defaults(run=_run_precompute, command_line=list(sys.argv[1:] if argv is None else argv))
 
 
+def _shipped_folder(name: str) -> Path:
+    """A run folder given as a path, or a shipped run by its id (truncations-jupiter, analytic-jupiter)."""
+    from app.precompute import STUDY_NAME
+    from app.settings import PACKAGED_STATIC_RUNS_DIR
+
+    if Path(name).is_dir():
+        return Path(name)
+    prefix = f"{STUDY_NAME}-"
+    shipped = PACKAGED_STATIC_RUNS_DIR / (f"{STUDY_NAME}/{name[len(prefix):]}" if name.startswith(prefix) else name)
+    if not (shipped / "stats.json").is_file():
+        raise ValueError(f"RUN: {name!r} is neither a run folder nor a shipped run (truncations-<label>, "
+                         "analytic-jupiter)")
+    return shipped
+
+
+def _run_reproduce(args):
+    from app.reproduce import format_report, reproduce
+
+    document = reproduce(_shipped_folder(args.run_folder), progress=progress_bar(), keep=args.keep and Path(args.keep))
+    print(json.dumps(document, indent=1) if args.json else format_report(document))
+    if not document["ok"]:
+        raise NotReproduced
+
+
+def _add_reproduce(sub):
+    p = sub.add_parser("reproduce", help="recompute a shipped run (or any run folder) from its recorded config and "
+                       "compare: E%% to 1e-4 points, maps and errors to 1e-4 uas")
+    p.add_argument("run_folder", metavar="RUN", help="a run folder, or a shipped run id (truncations-jupiter, "
+                   "analytic-jupiter)")
+    p.add_argument("--keep", default=None, metavar="DIR", help="keep the recomputed run folder in DIR")
+    p.add_argument("--json", action="store_true", help="print the comparison document")
+    p.set_defaults(run=_run_reproduce)
+
+
 # --- the parser --------------------------------------------------------------------------------------------
 
 def build_parser(argv=None):
@@ -592,11 +630,12 @@ def build_parser(argv=None):
     p.set_defaults(run=_run_lens)
 
     _add_precompute(sub, argv)
+    _add_reproduce(sub)
     return parser
 
 
 def main(argv=None):
-    """Parse and run a command; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    """Parse and run a command; returns the exit status (0 ok, 1 not reproduced, 2 bad input, 130 interrupted)."""
     parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
@@ -610,6 +649,8 @@ def main(argv=None):
     except ValueError as exc:
         print(f"gaiarel: error: {exc}".replace("\n", " "), file=sys.stderr)
         return 2
+    except NotReproduced:
+        return 1
     except KeyboardInterrupt:
         return 130
     return 0
