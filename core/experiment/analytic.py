@@ -39,7 +39,7 @@ from core.physics.grem import (
     tangent_vectors,
 )
 from core.physics.grem.source import time_since_epoch_yr
-from core.physics.observer import ECLIPTIC_POLE_ICRS, GaiaLikeObserver
+from core.physics.observer import ECLIPTIC_POLE_ICRS, gaia_observer
 from core.physics.vectors import dot, norm
 from core.products.runfolder import write_run
 from core.solver import CONDITION_LIMIT
@@ -260,7 +260,7 @@ def run_analytic(config: AnalyticConfig, run_dir, progress=None):
     setup = survey(config)
     start_jd, end_jd, catalog, truth = setup.start_jd, setup.end_jd, setup.catalog, setup.truth
     # A multiple star's components: the fit is linear in the signal, so their errors add.
-    deflectors, observer = config.deflectors(eph), GaiaLikeObserver(eph)
+    deflectors, observer = config.deflectors(eph), gaia_observer(eph, config.observer)
     timings["catalogue"] = time.perf_counter() - start
     tick = time.perf_counter()
     if config.infinite:

@@ -28,6 +28,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from core.experiment.cost import CostLimits, cost_problems
 from core.physics import constants as const
+from core.physics.observer import DEFAULT_OBSERVER, OBSERVERS
 from core.vocabulary import (  # noqa: F401  (re-exported for the REST schemas)
     ADDABLE_BODIES,
     CATALOG_NAMES,
@@ -258,6 +259,12 @@ class ObservingPeriod(BaseModel):
         return format_iso(stamp)
 
 
+# Global parameters the solve can fit (core.solver.global_parameters, docs/solver.md).
+GLOBAL_PARAMETERS = ("parallax_zero_point", "ppn_gamma")
+OBSERVER_DESCRIPTION = ("the observer's orbit: 'lissajous-l2' (Gaia's Lissajous orbit about L2, the default) or "
+                        "'sun-earth-line' (the point L2 itself, the Earth in front of the Sun; the shipped runs)")
+
+
 class ScanningLawConstants(BaseModel):
     """The constants of the nominal scanning law (docs/scanning.md); the defaults are Gaia's."""
 
@@ -322,8 +329,20 @@ class RunConfig(ScanningLawConstants, ObservingPeriod):
                                  description="convergence threshold of the solver, uas")
     seed: int = Field(0, ge=0, le=2**32 - 1, strict=True, description="seed of the catalogue subset and the "
                       "primary sources")
+    observer: Literal[OBSERVERS] = Field(DEFAULT_OBSERVER, description=OBSERVER_DESCRIPTION)
+    global_parameters: list[Literal[GLOBAL_PARAMETERS]] = Field(
+        default_factory=lambda: ["parallax_zero_point"],
+        description="global parameters fitted with the sources and the attitude (linear mode, attitude fitted): "
+        "'parallax_zero_point' (anchored by the reference sources) and 'ppn_gamma'; [] or 'none': none, the "
+        "zero-point estimated from the errors afterwards")
+    reference_fraction: float = Field(
+        0.01, ge=0, le=0.5, strict=True, description="fraction of the primary sources whose parallax is known "
+        "(quasar-like references: parallax fixed to the truth); they anchor the parallax zero-point")
+    sigma_al_uas: float = Field(100.0, gt=0, le=1e6, strict=True, description="along-scan accuracy of one "
+                                "observation, uas: the scale of the formal uncertainties of the global parameters "
+                                "(the data themselves are noise-free)")
 
-    @field_validator("missing", mode="before")
+    @field_validator("missing", "global_parameters", mode="before")
     @classmethod
     def _split_missing(cls, value):
         if isinstance(value, str):
@@ -332,7 +351,7 @@ class RunConfig(ScanningLawConstants, ObservingPeriod):
             return []
         return value
 
-    @field_validator("missing")
+    @field_validator("missing", "global_parameters")
     @classmethod
     def _unique_missing(cls, value: list[str]) -> list[str]:
         return unique_effects(value)
@@ -462,6 +481,7 @@ class AnalyticConfig(ScanningLawConstants, ObservingPeriod):
     keep_parallax_zero_point: bool = Field(False, description="compute the statistics without removing the "
                                            "global parallax zero-point")
     seed: int = Field(0, ge=0, description="seed of the catalogue subset and of random scan angles")
+    observer: Literal[OBSERVERS] = Field(DEFAULT_OBSERVER, description=OBSERVER_DESCRIPTION)
 
     @model_validator(mode="after")
     def _one_deflector(self):

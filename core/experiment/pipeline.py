@@ -14,12 +14,13 @@ import healpy as hp
 import numpy as np
 
 from core.experiment.config import KNOT_SECONDS_RANGE, RunConfig
+from core.experiment import global_fit
 from core.experiment.cost import SECONDARY_BATCH_SOURCES, automatic_knot_seconds
 from core.physics import constants as const
 from core.physics.deflectors import named_deflectors
 from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import RelativityModel
-from core.physics.observer import GaiaLikeObserver
+from core.physics.observer import gaia_observer
 from core.products.runfolder import write_run
 from core.solver import (
     AttitudeSplines,
@@ -30,6 +31,7 @@ from core.solver import (
     solve_pcg,
     solve_simple_iteration,
 )
+from core.solver.global_parameters import GlobalElimination
 from core.survey.observations import SourceParameters
 from core.survey.scanning import ScanningLaw, wrap_pi
 from core.survey.synthesis import ModelSet, state_grid, synthesise
@@ -83,6 +85,7 @@ class Setup:
     models: ModelSet  # [generating, fitting]
     primary: np.ndarray  # int64 indices of the primary sources (empty when the attitude is fixed)
     secondary: np.ndarray  # int64 indices of the others
+    reference: np.ndarray = None  # int64 indices of the reference sources (known parallax), among the primaries
 
     @property
     def duration_s(self):
@@ -107,10 +110,12 @@ def prepare(config: RunConfig, progress=no_progress) -> Setup:
         is_primary[np.random.default_rng(config.seed + 2).choice(n, config.primary_sources, replace=False)] = True
     else:
         is_primary[:] = True
-    models = ModelSet.of([generating_model(config, eph), fitting_model(config, eph)], start_jd, end_jd, eph)
-    observer = state_grid(GaiaLikeObserver(eph).state, start_jd, end_jd, eph)
-    return Setup(config, start_jd, end_jd, catalog, truth, observed.law, observer, models,
-                 everyone[is_primary[everyone]], everyone[~is_primary[everyone]])
+    models = ModelSet.of([generating_model(config, eph), fitting_model(config, eph),
+                          *global_fit.global_models(config)], start_jd, end_jd, eph)
+    observer = state_grid(gaia_observer(eph, config.observer).state, start_jd, end_jd, eph)
+    primary = everyone[is_primary[everyone]]
+    return Setup(config, start_jd, end_jd, catalog, truth, observed.law, observer, models, primary,
+                 everyone[~is_primary[everyone]], global_fit.reference_sources(config, primary))
 
 
 @dataclass
@@ -153,11 +158,11 @@ def observe(setup: Setup, index, models=None, differences=True, progress=no_prog
     return Observations(np.asarray(index), transits, angles, partials, axes, int(syn.occulted.sum()), seconds)
 
 
-def linear_system(setup: Setup, obs: Observations, splines: AttitudeSplines, fit_attitude=True):
+def linear_system(setup: Setup, obs: Observations, splines: AttitudeSplines, fit_attitude=True, source_prior=None):
     """The design equations of these observations at the true parameters."""
     return LinearSystem(obs.transits.source_index, obs.source_partials, splines.knot_coordinate(obs.transits.t_jd),
                         obs.attitude_axes, np.array([1.0, 1.0 / setup.config.sigma_ac_over_al**2]),
-                        len(obs.index), splines.n_intervals, fit_attitude=fit_attitude)
+                        len(obs.index), splines.n_intervals, fit_attitude=fit_attitude, source_prior=source_prior)
 
 
 def attitude_splines(setup: Setup, n_transits):
@@ -177,8 +182,9 @@ def solve(setup: Setup, system, residual_uas, progress=no_progress, frame=None, 
     return solve_simple_iteration(system, residual_uas, *limits, report, preconditioner, frame)
 
 
-def secondary_batch(setup: Setup, batch, splines, attitudes_uas, signs):
-    """Observe the sources `batch` and solve each with the attitude fixed (one exact 5x5 solve per truncation).
+def secondary_batch(setup: Setup, batch, splines, attitudes_uas, signs, gamma=None):
+    """Observe the sources `batch` and solve each with the attitude fixed (one exact 5x5 solve per truncation);
+    `gamma` (k,): the fitted change of PPN gamma per truncation, whose signal (half the deflection) is removed.
 
     Returns (errors (k, len(batch), 5) in uas, solvable (len(batch),), n_obs (len(batch),), occulted transits).
     """
@@ -188,6 +194,8 @@ def secondary_batch(setup: Setup, batch, splines, attitudes_uas, signs):
     errors = np.empty((len(signs), len(batch), 5))
     for j, sign in enumerate(signs):
         residual = sign * obs.angles[j] - system.apply_attitude(attitudes_uas[j])
+        if gamma is not None and gamma[j]:
+            residual -= gamma[j] * 0.5 * obs.angles[-1]
         errors[j] = solve_simple_iteration(system, residual, 1, preconditioner=pre).source_uas
     return errors, pre.solvable, obs.n_obs(), obs.n_occulted
 
@@ -198,19 +206,20 @@ def secondary_batches(setup: Setup):
             for lo in range(0, len(setup.secondary), SECONDARY_BATCH_SOURCES)]
 
 
-def solve_secondaries(setup: Setup, splines, attitudes_uas, signs, errors_uas, n_obs, progress=no_progress):
+def solve_secondaries(setup: Setup, splines, attitudes_uas, signs, errors_uas, n_obs, progress=no_progress,
+                      gamma=None):
     """Observe and solve the secondary sources in batches with the attitude fixed.
 
     The k = len(signs) truncations are the differences model 0 - model j of setup.models (times signs[j]);
     attitudes_uas (k, n_coefficients, 3) are their attitude solutions; errors_uas (k, N, 5) and n_obs (N,)
     are filled. Returns (solvable mask of the secondaries, number of observations, number of occulted
-    transits).
+    transits). `gamma` (k,): the fitted PPN gamma changes (see secondary_batch).
     """
     solvable = np.zeros(len(setup.secondary), dtype=bool)
     n_observations = n_occulted = 0
     for lo, batch in secondary_batches(setup):
         errors_uas[:, batch], solvable[lo:lo + len(batch)], n_obs[batch], occulted = secondary_batch(
-            setup, batch, splines, attitudes_uas, signs)
+            setup, batch, splines, attitudes_uas, signs, gamma)
         n_observations += int(n_obs[batch].sum())
         n_occulted += occulted
         progress("secondaries", min((lo + len(batch)) / len(setup.secondary), 1.0))
@@ -228,6 +237,7 @@ class Refits:
     n_observations: int
     n_occulted: int
     knot_seconds: float | None
+    global_parameters: list = None  # k stats.json global_parameters blocks, or None when none were fitted
 
     def convergence(self, j, tolerance_uas):
         """The stats.json convergence keys of truncation j."""
@@ -249,6 +259,8 @@ class PrimaryFits:
     n_observations: int
     n_occulted: int
     splines: AttitudeSplines
+    global_parameters: list = None  # k stats.json blocks (global_fit.report), or None
+    gamma: np.ndarray = None  # (k,) fitted change of PPN gamma (for the secondaries), or None
 
 
 def solve_primaries(setup: Setup, signs, progress=no_progress, clock=None):
@@ -258,14 +270,18 @@ def solve_primaries(setup: Setup, signs, progress=no_progress, clock=None):
     obs = observe(setup, setup.primary, progress=progress)
     clock.record(obs.seconds)
     splines = attitude_splines(setup, len(obs.transits))
-    system = linear_system(setup, obs, splines)
+    names, columns, prior, notes = [], None, None, {}
+    if global_fit.fits_globals(setup.config):  # before the system: the references' parallax partials are zeroed
+        names, columns, prior, notes = global_fit.global_columns(setup.config, setup.reference, obs)
+    system = linear_system(setup, obs, splines, source_prior=prior)
     frame = Frame(setup.catalog.ra_rad[setup.primary], setup.catalog.dec_rad[setup.primary])
     n_obs, n_observations, n_occulted = obs.n_obs(), len(obs.transits), obs.n_occulted
+    is_reference = np.isin(obs.index, setup.reference if setup.reference is not None else [])
     residuals = obs.angles
     del obs  # the transits are no longer needed: the system holds what the solve reads
     pre = BlockPreconditioner(system)
     deflation = None
-    if setup.config.solver == "pcg" and len(signs) > 1:  # one deflation space for every right-hand side
+    if setup.config.solver == "pcg" and len(signs) + len(names) > 1:  # one deflation space for every right-hand side
         deflation = deflation_space(system, pre, frame.restricted(pre.solvable))
     solutions = []
     for j, sign in enumerate(signs):
@@ -274,8 +290,21 @@ def solve_primaries(setup: Setup, signs, progress=no_progress, clock=None):
 
         residual = residuals[j] if sign == 1.0 else sign * residuals[j]  # no copy in the common case
         solutions.append(solve(setup, system, residual, report, frame, pre, deflation))
+    blocks, gamma = None, None
+    if names:
+        elimination = GlobalElimination.of(system, names, columns, lambda c: solve(
+            setup, system, c, frame=frame, preconditioner=pre, deflation=deflation), pre, notes)
+        blocks, gamma = [], np.zeros(len(signs))
+        for j, sign in enumerate(signs):
+            y, solutions[j].source_uas, solutions[j].attitude_uas = elimination.fit(system, sign * residuals[j],
+                                                                                    solutions[j])
+            fitted = dict(zip(names, y, strict=True))
+            # a reference's raw parallax error is the offset itself (its catalogue parallax is the truth)
+            solutions[j].source_uas[is_reference, 2] = fitted.get("parallax_zero_point", 0.0)
+            gamma[j] = fitted.get("ppn_gamma", 0.0)
+            blocks.append(global_fit.report(elimination, y, setup.config, np.count_nonzero(is_reference)))
     errors = np.stack([solution.source_uas for solution in solutions])
-    return PrimaryFits(errors, pre.solvable, n_obs, solutions, n_observations, n_occulted, splines)
+    return PrimaryFits(errors, pre.solvable, n_obs, solutions, n_observations, n_occulted, splines, blocks, gamma)
 
 
 def refit_linear(setup: Setup, signs, progress=no_progress, clock=None, cluster=None):
@@ -293,7 +322,7 @@ def refit_linear(setup: Setup, signs, progress=no_progress, clock=None, cluster=
     errors = np.zeros((len(signs), n, 5))
     solvable = np.zeros(n, dtype=bool)
     n_obs = np.zeros(n, dtype=np.int64)
-    solutions, n_observations, n_occulted, knot_seconds = [], 0, 0, None
+    solutions, n_observations, n_occulted, knot_seconds, blocks, gamma = [], 0, 0, None, None, None
     splines = AttitudeSplines(setup.start_jd, setup.end_jd, KNOT_SECONDS_RANGE[1])  # attitude fixed: unused
     attitudes = np.zeros((len(signs), splines.n_coefficients, 3))
     if len(setup.primary):
@@ -302,14 +331,19 @@ def refit_linear(setup: Setup, signs, progress=no_progress, clock=None, cluster=
                                                                                    fits.n_obs)
         solutions, n_observations, n_occulted = fits.solutions, fits.n_observations, fits.n_occulted
         splines, knot_seconds = fits.splines, fits.splines.knot_seconds
+        blocks, gamma = getattr(fits, "global_parameters", None), getattr(fits, "gamma", None)
         attitudes = np.stack([solution.attitude_uas for solution in solutions])
         clock.lap("solve")
     if len(setup.secondary):
-        ok, m, occ = secondaries(setup, splines, attitudes, signs, errors, n_obs, progress)
+        ok, m, occ = (secondaries(setup, splines, attitudes, signs, errors, n_obs, progress, gamma) if gamma is not None
+                      else secondaries(setup, splines, attitudes, signs, errors, n_obs, progress))
         solvable[setup.secondary] = ok
         n_observations, n_occulted = n_observations + m, n_occulted + occ
         clock.lap("secondaries")
-    return Refits(errors, solvable, n_obs, solutions, n_observations, n_occulted, knot_seconds)
+    if blocks is None and global_fit.fits_globals(setup.config):
+        reason = "not fitted: no primary sources" if not len(setup.primary) else "not fitted on a Dask cluster"
+        blocks = [global_fit.not_fitted(setup.config, reason)] * len(signs)
+    return Refits(errors, solvable, n_obs, solutions, n_observations, n_occulted, knot_seconds, blocks)
 
 
 def run_iterative(setup: Setup, obs: Observations, system, splines, frame, progress=no_progress):
@@ -381,6 +415,7 @@ def run_pipeline(config: RunConfig, run_dir, progress=None, cluster=None):
         errors, solvable, n_obs = refits.errors_uas[0], refits.solvable, refits.n_obs
         convergence = refits.convergence(0, config.tolerance_uas)
         n_observations, n_occulted, knot_seconds = refits.n_observations, refits.n_occulted, refits.knot_seconds
+        blocks = refits.global_parameters
     else:
         obs = observe(setup, setup.primary, differences=False, progress=progress)
         clock.record(obs.seconds)
@@ -395,6 +430,7 @@ def run_pipeline(config: RunConfig, run_dir, progress=None, cluster=None):
         solvable[setup.primary] = solution.solvable
         convergence = {**solution.summary(config.tolerance_uas), "convergence": solution.convergence}
         clock.lap("solve")
+        blocks = [global_fit.not_fitted(config, "not fitted in iterative mode")] if config.global_parameters else None
     progress("statistics", 0.0)
     extra = {
         "config": config.model_dump(mode="json"),
@@ -404,9 +440,11 @@ def run_pipeline(config: RunConfig, run_dir, progress=None, cluster=None):
         "knot_seconds": knot_seconds,
         "n_occulted_transits": int(n_occulted),
         "timings_s": {**clock.timings, "total": round(time.perf_counter() - start, 3)},
+        **({"global_parameters": blocks[0]} if blocks else {}),
     }
     progress("write", 0.0)
     document = write_run(run_dir, setup.catalog, errors, solvable, n_obs,
-                         keep_parallax_zero_point=config.keep_parallax_zero_point, extra=extra)
+                         keep_parallax_zero_point=config.keep_parallax_zero_point, extra=extra,
+                         fitted_zero_point_uas=global_fit.fitted_zero_point_uas(blocks[0] if blocks else None))
     progress("done", 1.0)
     return document

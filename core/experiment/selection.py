@@ -29,13 +29,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from core.experiment.analytic import analytic_errors
-from core.experiment.config import RunConfig, UserBody
+from core.experiment.config import OBSERVER_DESCRIPTION, RunConfig, UserBody
 from core.experiment.pipeline import no_progress, run_pipeline
 from core.experiment.scenarios import PRESET_NAMES, PRESETS
 from core.physics.deflectors import NAMED_BODIES, named_deflectors
 from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import RelativityModel
-from core.physics.observer import GaiaLikeObserver
+from core.physics.observer import DEFAULT_OBSERVER, OBSERVERS, gaia_observer
 from core.products.runfolder import read_errors
 from core.products.stats import PARALLAX_COLUMN, e_percent, parallax_zero_point_rule, parallax_zero_point_uas
 from core.survey.catalog import load_catalog
@@ -70,6 +70,7 @@ class SelectionConfig(BaseModel):
                                  "the borderline candidates (0: no confirmation)")
     borderline_factor: float = Field(3.0, ge=1, le=1e6, description="borderline: E%(E) within this factor of 100 F")
     seed: int = Field(0, ge=0, description="seed of the catalogue subset")
+    observer: Literal[OBSERVERS] = Field(DEFAULT_OBSERVER, description=OBSERVER_DESCRIPTION)
 
     @field_validator("candidates", mode="before")
     @classmethod
@@ -97,7 +98,7 @@ def candidate_deflectors(config, eph):
 def candidate_errors(config, sources, progress=no_progress):
     """(errors: dict name -> (N, 5) uas, catalogue, solvable mask, n_observations) of every candidate alone."""
     eph = default_ephemeris()
-    observer = GaiaLikeObserver(eph)
+    observer = gaia_observer(eph, config.observer)
     scenario = PRESETS[config.scenario]
     start_jd, end_jd = scenario.period_jd
     eph.check_span([start_jd, end_jd])
@@ -177,7 +178,7 @@ def solve_e_percent(config, body, accuracy_uas):
     scenario = PRESETS[config.scenario]
     left_out = {"missing": [body]} if isinstance(body, str) else {"missing": [], "bodies": [body]}
     run = RunConfig(start=scenario.start, end=scenario.end, **scenario.law_constants(), sources=config.confirm_sources,
-                    catalog=config.catalog, seed=config.seed, **left_out)
+                    catalog=config.catalog, seed=config.seed, observer=config.observer, **left_out)
     with tempfile.TemporaryDirectory(prefix="gaiarel-select-") as folder:
         run_pipeline(run, folder)
         table = read_errors(folder)

@@ -224,7 +224,7 @@ def fixed_attitude_errors(config, catalog, truth, law, lensing, start_jd, end_jd
     full = RelativityModel.full(eph)
     models = ModelSet.of([full.with_deflectors(*lensing.deflectors), full], start_jd, end_jd, eph)
     run = RunConfig(start=config.start, end=config.end, **config.law_constants(), sources=1, missing=[],
-                    fix_attitude=True, sigma_ac_over_al=config.sigma_ac_over_al)
+                    fix_attitude=True, sigma_ac_over_al=config.sigma_ac_over_al, observer="sun-earth-line")
     setup = Setup(run, start_jd, end_jd, catalog, truth, law, state_grid(GaiaLikeObserver(eph).state, start_jd,
                                                                           end_jd, eph),
                   models, np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64))

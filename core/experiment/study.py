@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiment import global_fit
 from core.experiment.config import StudyConfig
 from core.experiment.pipeline import StageClock, fitting_model, generating_model, no_progress, prepare, refit_linear
 from core.physics.ephemeris import default_ephemeris
@@ -51,6 +52,7 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
     eph = default_ephemeris()
     setup = prepare(config.run_config(), progress)
     models, signs = study_models(config, eph)
+    models += global_fit.global_models(config)  # beyond the truncations: not refitted
     setup = replace(setup, models=ModelSet.of(models, setup.start_jd, setup.end_jd, eph))
     clock.lap("catalogue")
     refits = refit_linear(setup, signs, progress, clock, cluster)
@@ -60,8 +62,11 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
     for j, truncation in enumerate(config.truncations()):
         label = truncation.label
         run_config = config.run_config(truncation)
+        block = refits.global_parameters[j] if refits.global_parameters else None
         doc = write_run(out_dir / label, setup.catalog, refits.errors_uas[j], refits.solvable, refits.n_obs,
-                        keep_parallax_zero_point=config.keep_parallax_zero_point, extra={
+                        keep_parallax_zero_point=config.keep_parallax_zero_point,
+                        fitted_zero_point_uas=global_fit.fitted_zero_point_uas(block), extra={
+                            **({"global_parameters": block} if block else {}),
                             "config": run_config.model_dump(mode="json"), "study": label,
                             "n_observations": refits.n_observations, "n_primary_sources": int(len(setup.primary)),
                             **refits.convergence(j, config.tolerance_uas), "knot_seconds": refits.knot_seconds,

@@ -21,7 +21,7 @@ from core.physics import constants as const
 from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import (RelativityModel, angular_distance, coordinate_direction, occulted, ra_dec,
                                tangent_vectors, unit)
-from core.physics.observer import GaiaLikeObserver
+from core.physics.observer import DEFAULT_OBSERVER, gaia_observer
 from core.physics.time import jd_to_iso, julian_epoch_to_jd
 from core.vocabulary import DEFAULT_BODIES
 
@@ -137,14 +137,16 @@ def _track_document(ra_deg, dec_deg, parallax_mas, pmra_mas_yr, pmdec_mas_yr, ep
 
 
 def track(ra_deg, dec_deg, parallax_mas, pmra_mas_yr, pmdec_mas_yr, epoch_jyear, start_jyear, end_jyear,
-          step_days=1.0, bodies=("sun",), eph=None):
-    """The path of one source on the sky for k and n between two Julian epochs (the `track --json` document)."""
+          step_days=1.0, bodies=("sun",), eph=None, observer=DEFAULT_OBSERVER):
+    """The path of one source on the sky for k and n between two Julian epochs (the `track --json` document),
+    seen by the named `observer` (core.physics.observer.OBSERVERS; the document's "observer")."""
     eph = eph or default_ephemeris()
     _validate_source(dec_deg, epoch_jyear, start_jyear, end_jyear, step_days, eph)
     model = _model_for(bodies, eph)
     t_jd = np.arange(julian_epoch_to_jd(start_jyear), julian_epoch_to_jd(end_jyear) + 1e-9, step_days)
     doc, k, x_obs = _track_document(ra_deg, dec_deg, parallax_mas, pmra_mas_yr, pmdec_mas_yr,
-                                    float(julian_epoch_to_jd(epoch_jyear)), t_jd, model, GaiaLikeObserver(eph))
+                                    float(julian_epoch_to_jd(epoch_jyear)), t_jd, model, gaia_observer(eph, observer))
+    doc["observer"] = observer
     elongation = elongation_warning(solar_elongation_deg(k, t_jd, x_obs, eph), t_jd)
     doc["warnings"] += [elongation] if elongation else []
     return doc
@@ -171,8 +173,9 @@ def encounter_source(body, tc_jd, eps_ra_rad, eps_dec_rad, parallax_mas, pmra_ma
 
 
 def encounter(body, tc_jyear, eps_ra_arcsec, eps_dec_arcsec, parallax_mas, pmra_mas_yr, pmdec_mas_yr,
-              epoch_jyear, start_jyear, end_jyear, step_days=None, eph=None):
-    """Construct the close-encounter source and its track (the `encounter --json` document).
+              epoch_jyear, start_jyear, end_jyear, step_days=None, eph=None, observer=DEFAULT_OBSERVER):
+    """Construct the close-encounter source and its track (the `encounter --json` document), seen by the named
+    `observer` (the document's "observer").
 
     The track is sampled every `step_days` (default 1 d) plus every 1e-3 d within +-10 d of t_c, so the
     deflection ellipse is resolved; the model holds the body alone (monopole, and J2 for giant planets).
@@ -184,7 +187,7 @@ def encounter(body, tc_jyear, eps_ra_arcsec, eps_dec_arcsec, parallax_mas, pmra_
     if not start_jyear <= tc_jyear <= end_jyear:
         raise FieldError("tc", f"must lie between start ({start_jyear}) and end ({end_jyear}), got {tc_jyear}")
     model = _model_for((body,), eph)
-    observer = GaiaLikeObserver(eph)
+    observer_name, observer = observer, gaia_observer(eph, observer)
     tc_jd, epoch_jd = float(julian_epoch_to_jd(tc_jyear)), float(julian_epoch_to_jd(epoch_jyear))
     ra, dec = encounter_source(body, tc_jd, eps_ra_arcsec * const.ARCSEC, eps_dec_arcsec * const.ARCSEC,
                                parallax_mas, pmra_mas_yr, pmdec_mas_yr, epoch_jd, model, observer)
@@ -194,6 +197,7 @@ def encounter(body, tc_jyear, eps_ra_arcsec, eps_dec_arcsec, parallax_mas, pmra_
     t_jd = np.unique(np.concatenate([np.arange(start_jd, end_jd + 1e-9, step_days or 1.0), fine, [tc_jd]]))
     doc, k, x_obs = _track_document(np.degrees(ra), np.degrees(dec), parallax_mas, pmra_mas_yr, pmdec_mas_yr,
                                     epoch_jd, t_jd, model, observer)
+    doc["observer"] = observer_name
     deflection = np.asarray(doc["per_body"][body]["deflection_mas"])
     in_fine = (t_jd >= fine[0]) & (t_jd <= fine[-1])
     i_c = int(np.searchsorted(t_jd, tc_jd))

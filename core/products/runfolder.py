@@ -80,6 +80,11 @@ def write_run(run_dir, catalog, errors_uas, solvable, n_obs, *, remove_frame=Tru
     else:
         eps, omega, frame_free = np.zeros(3), np.zeros(3), errors_uas[solvable]
     zero_point = parallax_zero_point_decision(ra, dec, keep=keep_parallax_zero_point)
+    if fitted_zero_point_uas is not None:  # the solve determined it: removed whatever the sky coverage
+        zero_point = {"parallax_zero_point_removed": not keep_parallax_zero_point, "parallax_zero_point_note": (
+            "not removed: keep_parallax_zero_point was requested" if keep_parallax_zero_point else
+            f"removed: {fitted_zero_point_uas:.6g} uas fitted in the solve "
+            "(global_parameters.parallax_zero_point_uas)")}
     removed = zero_point["parallax_zero_point_removed"]
     stats = error_statistics(frame_free, remove_parallax_zero_point=removed, source_id=catalog.source_id[solvable],
                              fitted_zero_point_uas=fitted_zero_point_uas)

@@ -183,6 +183,9 @@ class LinearSystem:
     n_sources: int
     n_intervals: int
     fit_attitude: bool = True
+    # Optional diagonal prior weights (n_sources, 5) added to the normal matrix (prior value 0: the truth): a
+    # reference source's known parallax is its parallax partials set to 0 and a prior weight of 1 there.
+    source_prior: np.ndarray = None
 
     @property
     def n_coefficients(self):
@@ -215,9 +218,13 @@ class LinearSystem:
     def normal_products(self, x_src, x_att):
         """J^T W J x for k vectors at once (x_src (k, n_sources, 5), x_att (k, n_coefficients, 3)), in one pass
         over the observations (J x is never stored); returns arrays of the same shapes."""
-        return _scatter(self.source_index, self.source_partials, self.knot_u, self.n_intervals, self.attitude_axes,
-                        self.row_weights, _NONE_Y, np.ascontiguousarray(x_src), np.ascontiguousarray(x_att), True,
-                        self.n_sources, self.n_coefficients, self.fit_attitude, numba.get_num_threads())
+        g_src, g_att = _scatter(self.source_index, self.source_partials, self.knot_u, self.n_intervals,
+                                self.attitude_axes, self.row_weights, _NONE_Y, np.ascontiguousarray(x_src),
+                                np.ascontiguousarray(x_att), True, self.n_sources, self.n_coefficients,
+                                self.fit_attitude, numba.get_num_threads())
+        if self.source_prior is not None:
+            g_src += self.source_prior * x_src
+        return g_src, g_att
 
     def normal_product(self, x_src, x_att):
         """J^T W J x for one vector: (sources (n_sources, 5), attitude (n_coefficients, 3))."""
@@ -230,8 +237,11 @@ class LinearSystem:
 
     def source_blocks(self):
         """Per-source normal matrices B_i^T W B_i, (n_sources, 5, 5)."""
-        return _source_blocks(self.source_index, self.source_partials, self.row_weights, self.n_sources,
-                              numba.get_num_threads())
+        blocks = _source_blocks(self.source_index, self.source_partials, self.row_weights, self.n_sources,
+                                numba.get_num_threads())
+        if self.source_prior is not None:
+            blocks += np.einsum("na,ab->nab", self.source_prior, np.eye(5))
+        return blocks
 
     def attitude_band(self):
         """A^T W A in LAPACK upper banded storage, (ATTITUDE_BANDWIDTH + 1, 3 n_coefficients)."""

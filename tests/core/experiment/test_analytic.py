@@ -108,7 +108,8 @@ def close_approach_catalog(tmp_path_factory, jupiter, observer):
 def test_close_jupiter_approach_matches_the_fixed_attitude_solve(close_approach_catalog, jupiter, observer):
     # AL only, as the analytic model: the solve's AC weight (sigma_AL/sigma_AC)^2 made negligible
     setup = prepare(RunConfig(sources=301, catalog=str(close_approach_catalog), missing=["jupiter"],
-                              fix_attitude=True, sigma_ac_over_al=1e3, start=START, end=END))
+                              fix_attitude=True, sigma_ac_over_al=1e3, start=START, end=END,
+                              observer="sun-earth-line"))  # the observer of the `observer` fixture
     everyone = setup.secondary  # with the attitude fixed, every source is solved on its own
     obs = observe(setup, everyone)
     system = linear_system(setup, obs, attitude_splines(setup, len(obs.transits)), fit_attitude=False)

@@ -176,7 +176,8 @@ def test_singular_attitude_is_a_clear_error():
 def reference_run(tmp_path_factory):
     """The fixed 1e4-source, 5-year, Jupiter-missing run (seed 7): (stats.json document, errors (N, 5), table)."""
     out = tmp_path_factory.mktemp("reference-run")
-    doc = run_pipeline(RunConfig(sources=10_000, missing=["jupiter"], seed=7), out)
+    doc = run_pipeline(RunConfig(sources=10_000, missing=["jupiter"], seed=7, observer="sun-earth-line",
+                                       global_parameters=[]), out)
     errors, table = _errors(out / "errors.fits")
     return doc, errors, table
 
@@ -235,7 +236,9 @@ def test_iterative_floor_over_five_years_is_below_1e_4_uas(tmp_path):
 
 
 def test_linear_and_iterative_modes_agree(tmp_path):
-    common = dict(sources=800, missing=["jupiter"], tolerance_uas=1e-6, max_iterations=200, **SHORT)
+    # the iterative mode fits no global parameters: the linear run removes the zero-point afterwards too
+    common = dict(sources=800, missing=["jupiter"], tolerance_uas=1e-6, max_iterations=200, global_parameters=[],
+                  **SHORT)
     linear = run_pipeline(RunConfig(mode="linear", **common), tmp_path / "lin")
     iterative = run_pipeline(RunConfig(mode="iterative", **common), tmp_path / "it")
     a, _ = _errors(tmp_path / "lin" / "errors.fits")
@@ -355,7 +358,8 @@ def test_iterative_mode_with_an_extra_deflector_agrees_with_the_linear_mode(tmp_
     linearised one to < 2e-3 uas (uas/yr) against errors up to ~1.7 mas; measured 8e-4 (pmra). The second-order
     terms are ~(1e-8 rad)^2; what is left is each mode's solver floor at tolerance 1e-4 uas."""
     extra = [{"mass_mjup": 1000.0, "x_au": 0.0, "y_au": 0.0, "z_au": 100.0}]
-    common = dict(sources=400, missing=[], extra_deflectors=extra, tolerance_uas=1e-4, **SHORT)
+    common = dict(sources=400, missing=[], extra_deflectors=extra, tolerance_uas=1e-4, global_parameters=[],
+                  **SHORT)  # the iterative mode fits no global parameters
     linear = run_pipeline(RunConfig(mode="linear", **common), tmp_path / "lin")
     iterative = run_pipeline(RunConfig(mode="iterative", **common), tmp_path / "it")
     a, _ = _errors(tmp_path / "lin" / "errors.fits")

@@ -24,7 +24,7 @@ def survey():
     """1500 uniform sources over a year, with an extra deflector, and their transits."""
     extra = [{"mass_mjup": 1000.0, "x_au": 0.0, "y_au": 0.0, "z_au": 100.0, "vx_kms": 5.0}]
     setup = prepare(RunConfig(sources=1500, catalog="uniform", missing=["jupiter", "quadrupoles"],
-                              extra_deflectors=extra, **ONE_YEAR))
+                              extra_deflectors=extra, observer="sun-earth-line", **ONE_YEAR))  # `observer` fixture
     transits = find_transits(setup.law, setup.catalog.unit_vectors(), setup.start_jd, setup.end_jd)
     return setup, transits
 
@@ -130,7 +130,7 @@ def test_observer_grid_must_share_the_model_nodes(survey, eph, observer):
 def test_quadrupoles_are_computed_close_to_a_giant_planet(eph, observer):
     """Sources 30 arcsec to 1 deg from Jupiter: the quadrupole term is there (up to ~1000 uas) and exact."""
     t0, t1 = 2456658.5, 2457023.5
-    setup = prepare(RunConfig(sources=600, catalog="uniform", missing=[], **ONE_YEAR))
+    setup = prepare(RunConfig(sources=600, catalog="uniform", missing=[], observer="sun-earth-line", **ONE_YEAR))
     t = np.linspace(t0 + 10, t1 - 10, 400)
     x_obs = observer.state(t)[0]
     toward = unit(eph.state("jupiter", t)[0] - x_obs)
