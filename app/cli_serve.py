@@ -1,11 +1,11 @@
-"""`gaiarel serve`: lock the data folder, warn about an open exposure, run the app with uvicorn."""
+"""`gaiarel serve`: lock the data folder and the job database, warn about an open exposure, run the app with uvicorn."""
 
 import logging
 import sys
 
 import uvicorn
 
-from app.jobs.lock import DataDirLock, DataDirLocked
+from app.jobs.lock import DataDirLocked, ServerLocks
 from app.main import create_app
 from app.settings import LOOPBACK_HOSTS, Settings
 
@@ -29,9 +29,10 @@ def exposure_warnings(host: str, settings: Settings) -> list[str]:
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000) -> None:
-    """Serve the API (under /api, docs at /docs) until interrupted; exit 1 if another server holds the folder."""
+    """Serve the API (under /api, docs at /docs) until interrupted; exit 1 if another server holds the folder or
+    the database."""
     settings = Settings()
-    lock = DataDirLock(settings.data_dir)
+    lock = ServerLocks(settings.data_dir, settings.db_path)
     try:
         lock.acquire()
     except DataDirLocked as exc:

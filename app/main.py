@@ -13,9 +13,10 @@ from app.api.problems import install_problem_handlers
 from app.api.routes import api_router, selection
 from app.dashboard.collect import IN_PROCESS_HOST
 from app.dashboard.server import mount_dashboard
-from app.jobs.lock import DataDirLock
+from app.jobs.lock import ServerLocks
 from app.jobs.store import RunStore
 from app.jobs.workers import RESTART_REASON, JobManager
+from app.services.compute import RequestSlots
 from app.services.runs import RunService
 from app.services.selection_jobs import SelectionJobService
 from app.services.studies import StudyService
@@ -23,7 +24,8 @@ from app.settings import Settings
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """Build the app; its lifespan locks the data folder (DataDirLocked if another server holds it), then
+    """Build the app; its lifespan locks the data folder and the job database (DataDirLocked if another server
+    holds either), then
     recovers interrupted runs and studies, lists precomputed ones and runs the job manager."""
     settings = settings or Settings()
     store = RunStore(settings.db_path)
@@ -32,10 +34,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                          dask_scheduler=settings.dask_scheduler, selections_dir=settings.selections_dir)
     service = RunService(settings, store, manager)
     studies = StudyService(service)
+    slots = RequestSlots(settings.request_slots)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        with DataDirLock(settings.data_dir):  # before any recovery: never fail another server's live runs
+        with ServerLocks(settings.data_dir, settings.db_path):  # before any recovery: never fail another's live runs
             store.initialize()
             store.recover_interrupted(requeue=settings.requeue_interrupted, reason=RESTART_REASON)
             service.sync_precomputed()
@@ -44,6 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 yield
             finally:
                 await asyncio.to_thread(manager.stop, settings.requeue_interrupted)
+                slots.shutdown()
 
     app = FastAPI(
         title="gaiarel",
@@ -58,6 +62,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.run_service = service
     app.state.study_service = studies
     app.state.selection_service = SelectionJobService(service)
+    app.state.slots = slots
     install_problem_handlers(app)
     app.include_router(api_router)
     app.include_router(selection.router, prefix="/api")

@@ -5,7 +5,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 from app.jobs.store import STATUSES
-from core.experiment.config import CATALOG_NAMES, AnalyticConfig, KeplerianBody, RunConfig, StudyConfig
+from core.experiment.config import (CATALOG_NAMES, AnalyticConfig, Effect, ExtraDeflector, KeplerianBody, RunConfig,
+                                    StudyConfig)
 from core.vocabulary import PARAMETERS
 
 RunStatus = Literal[STATUSES]
@@ -43,6 +44,13 @@ NAME_DESCRIPTION = ("a readable name; default: from the missing effects, extra d
 
 # Over HTTP user bodies are given by GM and elements: an SPK kernel would be a path on the server.
 SERVED_BODIES_DESCRIPTION = "user bodies by GM and heliocentric osculating elements, in the generating model only"
+# The longest lists a submission may hold (each user body or extra deflector adds work at every transit; each
+# combination of a study one refit).
+MAX_USER_BODIES = 20
+MAX_EXTRA_DEFLECTORS = 20
+MAX_COMBINATIONS = 100
+ServedBodies = Annotated[list[KeplerianBody], Field(max_length=MAX_USER_BODIES, description=SERVED_BODIES_DESCRIPTION)]
+ExtraDeflectors = Annotated[list[ExtraDeflector], Field(max_length=MAX_EXTRA_DEFLECTORS)]
 
 
 class RunCreate(RunConfig):
@@ -50,7 +58,8 @@ class RunCreate(RunConfig):
     bodies are given by their elements."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
-    bodies: list[KeplerianBody] = Field(default_factory=list, description=SERVED_BODIES_DESCRIPTION)
+    bodies: ServedBodies = Field(default_factory=list)
+    extra_deflectors: ExtraDeflectors = Field(default_factory=list)
     name: JobName = Field(None, description=NAME_DESCRIPTION)
 
 
@@ -134,7 +143,10 @@ class StudyCreate(StudyConfig):
     bodies are given by their elements (each adds a row)."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
-    bodies: list[KeplerianBody] = Field(default_factory=list, description=SERVED_BODIES_DESCRIPTION)
+    bodies: ServedBodies = Field(default_factory=list)
+    extra_deflectors: ExtraDeflectors = Field(default_factory=list)
+    combinations: list[list[Effect]] = Field(default_factory=list, max_length=MAX_COMBINATIONS,
+                                             description="further truncations, each leaving several effects out")
     name: JobName = Field(None, description=NAME_DESCRIPTION)
 
 
@@ -266,10 +278,12 @@ class ErrorQuery(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    offset: int = Field(0, ge=0, le=2**31 - 1, description="first row of the JSON page")
-    limit: int = Field(10_000, ge=1, le=100_000, description="rows of the JSON page")
+    offset: int = Field(0, ge=0, le=2**31 - 1, description="first row of the page or download")
+    limit: int = Field(10_000, ge=1, le=100_000, description="rows of the JSON page (up to 100,000) or of the "
+                       "download (up to max_download_rows, 20,000)")
     format: Literal["json", "csv", "fits", "votable"] = Field(
-        "json", description="json: a page of columns; csv, fits, votable: every selected row, as a download")
+        "json", description="json: a page of columns; csv, fits, votable: the same page as a download (header "
+        "X-Total-Count: the rows selected)")
     nside: int | None = Field(None, description="with pixel: the sources in one HEALPix pixel (RING, equatorial; "
                               "a power of two 1..64)")
     pixel: int | None = Field(None, ge=0, description="with nside: RING pixel index")
@@ -424,6 +438,9 @@ class Limits(BaseModel):
     run_time_limit_s: float = Field(description="a run computing longer ends failed")
     max_queued_runs: int
     max_track_samples: int = Field(description="time samples x bodies of /api/track and /api/encounter")
+    request_budget_s: float = Field(description="largest price in seconds of a selection, cross section or star "
+                                    "lensing computed in the request (POST /api/selections: no such budget)")
+    request_slots: int = Field(description="heavy requests of each kind served at once; one more: 429")
 
 
 class Health(BaseModel):

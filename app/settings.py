@@ -52,6 +52,12 @@ class Settings(BaseSettings):
     max_track_samples: int = Field(40_000, ge=1_000, description="largest /api/track or /api/encounter "
                                    "response: time samples x bodies")
     retry_after_s: int = Field(60, ge=1, description="the Retry-After of a 429 (queue full)")
+    request_budget_s: float = Field(30.0, gt=0, le=600, description="largest price (core.experiment.cost, seconds) "
+                                    "of a selection, cross section or star lensing computed inside a request; "
+                                    "above it 422 naming the field")
+    request_slots: int = Field(2, ge=1, le=32, description="heavy requests of each kind served at once (selection, "
+                               "cross section and star lensing; track and encounter; error pages and downloads), "
+                               "each kind on threads of its own; one more answers 429 with Retry-After")
     trusted_hosts: Annotated[list[str], NoDecode] = Field(
         default_factory=lambda: list(LOOPBACK_HOSTS), description="Host header values served (others: 400), "
         "comma-separated or JSON; '*' serves any; the dashboard's websocket also needs its Origin among them "

@@ -7,6 +7,7 @@ from fastapi import Depends, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.exceptions import HTTPException
 
+from app.services.compute import RequestSlots
 from app.services.runs import RunService
 from app.services.selection_jobs import SelectionJobService
 from app.services.studies import StudyService
@@ -35,10 +36,16 @@ def get_selection_service(request: Request) -> SelectionJobService:
     return request.app.state.selection_service
 
 
+def get_slots(request: Request) -> RequestSlots:
+    """The app's slots for heavy requests."""
+    return request.app.state.slots
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RunServiceDep = Annotated[RunService, Depends(get_run_service)]
 StudyServiceDep = Annotated[StudyService, Depends(get_study_service)]
 SelectionServiceDep = Annotated[SelectionJobService, Depends(get_selection_service)]
+SlotsDep = Annotated[RequestSlots, Depends(get_slots)]
 
 
 MAX_OFFSET = 2**31 - 1

@@ -24,6 +24,11 @@ QUEUE_RESPONSES = {429: {
     "model": Problem, "description": "the run queue is full (GAIAREL_MAX_QUEUED_RUNS); retry after Retry-After s",
     "headers": {"Retry-After": {"description": "seconds to wait", "schema": {"type": "integer"}}},
 }}
+BUSY_RESPONSES = {429: {
+    "model": Problem, "description": "every slot of this kind of request is busy (GAIAREL_REQUEST_SLOTS); retry "
+    "after Retry-After s",
+    "headers": {"Retry-After": {"description": "seconds to wait", "schema": {"type": "integer"}}},
+}}
 
 
 def problem_response(

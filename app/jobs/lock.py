@@ -1,7 +1,9 @@
-"""One server per data folder: an exclusive advisory lock on DATA_DIR/server.lock, held while the server runs.
+"""One server per data folder and per job database: exclusive advisory locks on DATA_DIR/server.lock and on
+`<database>.server.lock` beside the SQLite file (GAIAREL_DATABASE_PATH may put it outside the data folder), both
+held while the server runs (`ServerLocks`).
 
-Taken at start-up before any recovery of interrupted runs, so a second server on the same folder refuses to
-start (and touches nothing) instead of failing the first server's live runs. The lock is `fcntl.flock` on
+Taken at start-up before any recovery of interrupted runs, so a second server on the same folder or database
+refuses to start (and touches nothing) instead of failing the first server's live runs. The lock is `fcntl.flock` on
 an open file: the operating system releases it when the process ends, however it ends, so a stale file
 never blocks a restart. The file holds the holder's process id, for the refusal message. Within one
 process the lock is re-entrant (`gaiarel serve` takes it before building the app, whose lifespan takes it
@@ -41,9 +43,11 @@ class DataDirLock:
     def __init__(self, data_dir: Path):
         self.data_dir = Path(data_dir)
         self.path = self.data_dir / LOCK_NAME
+        self.what = f"the data folder {self.data_dir}"
+        self.hint = "set GAIAREL_DATA_DIR to another folder"
 
     def _key(self) -> Path:
-        return self.data_dir.resolve()
+        return self.path.resolve()
 
     def acquire(self) -> "DataDirLock":
         with _guard:
@@ -51,17 +55,15 @@ class DataDirLock:
             if key in _held:
                 _held[key][1] += 1
                 return self
-            self.data_dir.mkdir(parents=True, exist_ok=True)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             handle = open(self.path, "a+")
             if fcntl is not None:
                 try:
                     fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except OSError:
                     handle.close()
-                    raise DataDirLocked(
-                        f"the data folder {self.data_dir} is in use by another gaiarel server ({_holder(self.path)}); "
-                        "stop it or set GAIAREL_DATA_DIR to another folder"
-                    ) from None
+                    raise DataDirLocked(f"{self.what} is in use by another gaiarel server ({_holder(self.path)}); "
+                                        f"stop it or {self.hint}") from None
             handle.seek(0)
             handle.truncate()
             handle.write(f"{os.getpid()}\n")
@@ -81,6 +83,46 @@ class DataDirLock:
                 entry[0].close()  # closing the file releases the flock
 
     def __enter__(self) -> "DataDirLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+class DatabaseLock(DataDirLock):
+    """The exclusive lock of one SQLite job database: `<database>.server.lock` beside it."""
+
+    def __init__(self, database: Path):
+        database = Path(database)
+        self.data_dir = database.parent
+        self.path = database.with_name(f"{database.name}.{LOCK_NAME}")
+        self.what = f"the job database {database}"
+        self.hint = "set GAIAREL_DATABASE_PATH to another file"
+
+
+class ServerLocks:
+    """Both locks of a server: its data folder's, then its job database's (released in reverse; none held if
+    either is taken by another process)."""
+
+    def __init__(self, data_dir: Path, database: Path):
+        self.locks = (DataDirLock(data_dir), DatabaseLock(database))
+
+    def acquire(self) -> "ServerLocks":
+        taken = []
+        try:
+            for lock in self.locks:
+                taken.append(lock.acquire())
+        except BaseException:
+            for lock in reversed(taken):
+                lock.release()
+            raise
+        return self
+
+    def release(self) -> None:
+        for lock in reversed(self.locks):
+            lock.release()
+
+    def __enter__(self) -> "ServerLocks":
         return self.acquire()
 
     def __exit__(self, *exc) -> None:

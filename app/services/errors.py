@@ -69,3 +69,7 @@ class QueueFull(ServiceError):
     def __init__(self, detail: str, retry_after_s: int):
         super().__init__(detail)
         self.headers = {"Retry-After": str(int(retry_after_s))}
+
+
+class Busy(QueueFull):
+    """Every slot of a kind of request computed in the request is taken; retry after `retry_after_s`."""

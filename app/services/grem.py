@@ -1,11 +1,9 @@
 """GREM tools: one source's track, a constructed close encounter, the limb-deflection table (core.physics.encounter).
 
 A response holds (time samples x bodies) values; above `max_samples` (GAIAREL_MAX_TRACK_SAMPLES) the query
-is refused with a 422 naming step_days or the period and the limit. At most COMPUTE_SLOTS tracks are
-computed at once (further requests wait), so concurrent large requests cannot grow the server unboundedly.
+is refused with a 422 naming step_days or the period and the limit (checked before the request takes one of
+the app's track slots, app.services.compute), so concurrent large requests cannot grow the server unboundedly.
 """
-
-import threading
 
 import numpy as np
 
@@ -13,10 +11,6 @@ from app.schemas import EncounterQuery, TrackQuery
 from app.services.errors import InvalidInput
 from core.errors import FieldError
 from core.physics.constants import DAYS_PER_JULIAN_YEAR
-
-COMPUTE_SLOTS = 2
-_slots = threading.BoundedSemaphore(COMPUTE_SLOTS)
-
 
 def _plain(value):
     """numpy arrays and scalars (nested in dicts, lists, tuples) -> plain Python for the response models."""
@@ -48,33 +42,40 @@ def limb() -> list[dict]:
     return _plain(limb_table())
 
 
-def track(query: TrackQuery, max_samples: int) -> dict:
+def check_track(query: TrackQuery, max_samples: int) -> None:
+    """422 at end or step_days when the track would hold more than max_samples values."""
+    _check_size(query.start, query.end, query.step_days, len(query.bodies.split(",")), 0, max_samples)
+
+
+def track(query: TrackQuery) -> dict:
     """One source's path for k and n; core's FieldError becomes a 422 problem at that field."""
     from core.physics.encounter import track as core_track
 
-    _check_size(query.start, query.end, query.step_days, len(query.bodies.split(",")), 0, max_samples)
     try:
-        with _slots:
-            return _plain(core_track(
-                query.ra, query.dec, query.parallax, query.pmra, query.pmdec, query.epoch, query.start, query.end,
-                step_days=query.step_days, bodies=tuple(query.bodies.split(",")),
-            ))
+        return _plain(core_track(
+            query.ra, query.dec, query.parallax, query.pmra, query.pmdec, query.epoch, query.start, query.end,
+            step_days=query.step_days, bodies=tuple(query.bodies.split(",")),
+        ))
     except FieldError as exc:
         raise InvalidInput(str(exc), ("query", exc.field)) from None
 
 
-def encounter(query: EncounterQuery, max_samples: int) -> dict:
-    """A close-encounter source and its track; core's FieldError becomes a 422 problem at that field."""
+def check_encounter(query: EncounterQuery, max_samples: int) -> None:
+    """422 at end or step_days when the encounter's track would hold more than max_samples values."""
     from core.physics.encounter import ENCOUNTER_FINE_STEP_DAYS, ENCOUNTER_HALF_WINDOW_DAYS
-    from core.physics.encounter import encounter as core_encounter
 
     fine = int(2 * ENCOUNTER_HALF_WINDOW_DAYS / ENCOUNTER_FINE_STEP_DAYS) + 1  # the resolved window around t_c
     _check_size(query.start, query.end, query.step_days or 1.0, 1, fine, max_samples)
+
+
+def encounter(query: EncounterQuery) -> dict:
+    """A close-encounter source and its track; core's FieldError becomes a 422 problem at that field."""
+    from core.physics.encounter import encounter as core_encounter
+
     try:
-        with _slots:
-            return _plain(core_encounter(
-                query.body, query.tc, query.eps_ra, query.eps_dec, query.parallax, query.pmra, query.pmdec,
-                query.epoch, query.start, query.end, step_days=query.step_days,
-            ))
+        return _plain(core_encounter(
+            query.body, query.tc, query.eps_ra, query.eps_dec, query.parallax, query.pmra, query.pmdec,
+            query.epoch, query.start, query.end, step_days=query.step_days,
+        ))
     except FieldError as exc:
         raise InvalidInput(str(exc), ("query", exc.field)) from None

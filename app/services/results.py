@@ -5,10 +5,13 @@ and one source's parameters, errors and the run's period.
 Where a run folder does not itself hold what a request needs (a shipped errors table keeps only the most
 affected sources; schema-2 tables lack proper motions), the run's catalogue is regenerated from its config
 (core.products.runfolder.catalogue) once per folder and the little that is needed is kept: the number of
-sources per nside-64 pixel and the proper motions of the table's rows.
+sources per nside-64 pixel and the proper motions of the table's rows. The caches are single-flight: concurrent
+first reads wait for one build.
 """
 
+import functools
 import io
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -28,6 +31,9 @@ from core.vocabulary import PARAMETERS
 
 ERROR_COLUMNS = tuple(f"d_{name}" for name in PARAMETERS)
 PROPER_MOTION_COLUMNS = ("pmra_mas_yr", "pmdec_mas_yr")
+# The most rows of one CSV, FITS or VOTable download (a VOTable of 20,000 rows takes ~3-6 s to write); larger
+# selections are paged with offset.
+MAX_DOWNLOAD_ROWS = 20_000
 # Downloads: astropy format, media type and file suffix.
 DOWNLOADS = {"csv": ("ascii.csv", "text/csv", "csv"), "fits": ("fits", "application/fits", "fits"),
              "votable": ("votable", "application/x-votable+xml", "vot")}
@@ -57,7 +63,28 @@ def _finite_rows(table) -> np.ndarray:
     return np.all([np.isfinite(np.asarray(table[name], dtype=np.float64)) for name in ERROR_COLUMNS], axis=0)
 
 
-@lru_cache(maxsize=2)
+def single_flight(maxsize: int):
+    """lru_cache(maxsize) whose concurrent first calls with the same arguments compute once: the others wait for
+    that result (20 concurrent cold reads of one shipped run regenerate its catalogue once, not 20 times)."""
+    def decorate(function):
+        cached = lru_cache(maxsize=maxsize)(function)
+        locks: dict[tuple, threading.Lock] = {}
+        guard = threading.Lock()
+
+        @functools.wraps(function)
+        def once(*args):
+            with guard:
+                lock = locks.setdefault(args, threading.Lock())
+            with lock:
+                return cached(*args)
+
+        once.cache_clear = cached.cache_clear
+        return once
+
+    return decorate
+
+
+@single_flight(maxsize=2)
 def _catalogue_index(catalog: str, sources: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(sources per nside-64 pixel, sorted source ids, their proper motions (n, 2) mas/yr) of a regenerated
     catalogue; the truncations of a study share it."""
@@ -67,7 +94,7 @@ def _catalogue_index(catalog: str, sources: int, seed: int) -> tuple[np.ndarray,
             np.column_stack([regenerated.pmra_mas_yr, regenerated.pmdec_mas_yr])[order])
 
 
-@lru_cache(maxsize=16)
+@single_flight(maxsize=16)
 def _run_index(folder: str, stamp: float) -> RunIndex:
     """The RunIndex of a run folder (cached per folder and stats.json modification time `stamp`): counts from
     the table's solved rows when it holds all of them, else from the regenerated catalogue."""
@@ -199,14 +226,25 @@ def error_page(columns: dict[str, np.ndarray], offset: int, limit: int) -> Error
                       columns={name: _plain(values[offset:offset + limit]) for name, values in columns.items()})
 
 
-def error_download(columns: dict[str, np.ndarray], file_format: str) -> tuple[bytes, str, str]:
-    """(content, media type, file suffix) of selected columns in a download format (csv, fits, votable)."""
+def check_download(query: ErrorQuery) -> None:
+    """422 at limit for a download of more than MAX_DOWNLOAD_ROWS rows (JSON pages: up to ErrorQuery's 100,000)."""
+    if query.format != "json" and query.limit > MAX_DOWNLOAD_ROWS:
+        raise InvalidInput(f"limit: a {query.format} download holds at most {MAX_DOWNLOAD_ROWS} rows (limit "
+                           f"max_download_rows; page with offset), got {query.limit}", ("query", "limit"))
+
+
+def error_download(columns: dict[str, np.ndarray], file_format: str, offset: int, limit: int
+                   ) -> tuple[bytes, str, str, int]:
+    """(content, media type, file suffix, rows selected) of rows offset..offset+limit of selected columns in a
+    download format (csv, fits, votable)."""
     astropy_format, media_type, suffix = DOWNLOADS[file_format]
+    total = len(next(iter(columns.values()))) if columns else 0
+    columns = {name: values[offset:offset + limit] for name, values in columns.items()}
     table = Table(columns, units={name: _unit(name) for name in columns if _unit(name)})
     buffer = io.StringIO() if file_format == "csv" else io.BytesIO()
     table.write(buffer, format=astropy_format)
     content = buffer.getvalue()
-    return content.encode() if isinstance(content, str) else content, media_type, suffix
+    return content.encode() if isinstance(content, str) else content, media_type, suffix, total
 
 
 def _unit(column: str) -> str | None:

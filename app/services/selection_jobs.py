@@ -9,18 +9,10 @@ import json
 from app.jobs.store import RunRecord, is_valid_run_id
 from app.jobs.workers import SELECTION_FILE
 from app.schemas import JobCreated, JobDeletion, SelectionJob, SelectionJobList
-from app.services.errors import Conflict, InvalidInput, NotFound
+from app.services.errors import Conflict, NotFound
 from app.services.runs import RunService, job_folder, job_state
+from app.services.selection import check_at_most
 from core.experiment.selection import SelectionConfig
-
-
-def check_selection_limits(config: SelectionConfig, max_sources: int) -> None:
-    """422 at sources or confirm_sources above the service's max_sources (GAIAREL_MAX_SOURCES)."""
-    for field in ("sources", "confirm_sources"):
-        value = getattr(config, field)
-        if value > max_sources:
-            raise InvalidInput(f"{field}: Input should be less than or equal to {max_sources} (limit max_sources), "
-                               f"got {value}", ("body", field))
 
 
 class SelectionJobService:
@@ -32,7 +24,8 @@ class SelectionJobService:
     def create(self, request) -> JobCreated:
         """Queue a selection (a SelectionRequest): 422 naming the field beyond max_sources, 429 if the queue is full."""
         config = SelectionConfig.model_validate(request.model_dump())
-        check_selection_limits(config, self.settings.max_sources)
+        for field in ("sources", "confirm_sources"):
+            check_at_most(getattr(config, field), self.settings.max_sources, field)
         return JobCreated(id=self.runs.queue_job(lambda: config, kind="selection"))
 
     def page(self, offset: int, limit: int) -> SelectionJobList:

@@ -49,7 +49,7 @@ BYTES_PER_STORED_OBSERVATION = 30.0
 BYTES_PER_ATTITUDE_COEFFICIENT = 280.0  # per axis: (11 + 1) band rows x 8 bytes, twice, and vectors
 # Each further truncation of a study: its residuals (2 x float64 per observation in the system) and its
 # errors (5 x float64 per source).
-BYTES_PER_TRUNCATION_OBSERVATION = 16.0
+BYTES_PER_TRUNCATION_OBSERVATION = 64.0
 BYTES_PER_TRUNCATION_SOURCE = 40.0
 # Sources observed and solved per batch once the attitude is known (core.experiment.pipeline.solve_secondaries).
 SECONDARY_BATCH_SOURCES = 50_000
@@ -171,3 +171,40 @@ def cost_problems(config, limits: CostLimits) -> list[tuple[str, str]]:
                                 f"({cost.attitude_coefficients} attitude knots); at most "
                                 f"{_gib(limits.max_memory_bytes)} (limit max_memory)"))
     return problems
+
+
+# --- work computed inside a request (the service's synchronous selection, cross section and star lensing) ---
+# Measured 2026-12 on the 2-core development machine at load 2-7 (so generous): a selection's transits and
+# catalogue ~2e-4 s per source, each named candidate ~2e-4 s per source (14 candidates at 2,000 sources: 6.5 s),
+# each user body (Keplerian orbit per transit) ~9e-4 s per source; a cross section's worst case (a cap covering
+# nearly the whole sky: jupiter at 0.01 uas) 15.7 s for 20,000 sources over 5 years; star lensing of one source
+# ~0.3 s per year; the pipeline ~4e-5 s per observation at a few thousand sources. Each coefficient below is
+# that measurement times SAFETY, so the prices are upper bounds on such a machine.
+SAFETY = 1.5
+SELECTION_SECONDS_PER_SOURCE = 2e-4 * SAFETY
+SELECTION_SECONDS_PER_CANDIDATE_SOURCE = 2e-4 * SAFETY
+SELECTION_SECONDS_PER_BODY_SOURCE = 9e-4 * SAFETY
+CROSS_SECTION_SECONDS_PER_SOURCE_YEAR = 15.7 / (20_000 * 5.0) * SAFETY
+STAR_LENSING_SECONDS_PER_YEAR = 0.3 * SAFETY
+PIPELINE_SECONDS_PER_OBSERVATION = 4e-5 * SAFETY
+
+
+def selection_seconds(sources: int, candidates: int, bodies: int, confirm_sources: int, years: float) -> dict:
+    """The price in seconds of a deflector selection, per field that drives it: `sources` (catalogue, transits
+    and the named candidates), `bodies` (the user bodies' orbits) and `confirm_sources` (the borderline
+    confirmation, priced as if every candidate were borderline: one pipeline solve each over the scenario)."""
+    per_solve = PIPELINE_SECONDS_PER_OBSERVATION * OBSERVATIONS_PER_SOURCE_YEAR * years * confirm_sources
+    return {"sources": float(sources) * (SELECTION_SECONDS_PER_SOURCE + SELECTION_SECONDS_PER_CANDIDATE_SOURCE
+                                         * candidates),
+            "bodies": float(sources) * SELECTION_SECONDS_PER_BODY_SOURCE * bodies,
+            "confirm_sources": per_solve * (candidates + bodies)}
+
+
+def cross_section_seconds(sources: int, years: float) -> float:
+    """The price in seconds of a cross section of `sources` catalogue sources over `years`, at its worst case."""
+    return float(sources) * years * CROSS_SECTION_SECONDS_PER_SOURCE_YEAR
+
+
+def star_lensing_seconds(years: float) -> float:
+    """The price in seconds of the star lensing of one source over `years`."""
+    return years * STAR_LENSING_SECONDS_PER_YEAR

@@ -96,6 +96,21 @@ def test_the_whole_table_downloads_as_fits(small, pipeline_run):
         np.testing.assert_array_equal(table[name], original[name])
 
 
+def test_downloads_are_paged_and_capped(small, pipeline_run):
+    """A download holds rows offset..offset+limit of the selection (X-Total-Count: all of them), at most
+    MAX_DOWNLOAD_ROWS per request (422 at limit beyond)."""
+    from app.services.results import MAX_DOWNLOAD_ROWS
+
+    original = Table.read(pipeline_run / "small-uniform" / "errors.fits")
+    pages = [small.get(ERRORS, params={"format": "csv", "offset": offset, "limit": 700}) for offset in (0, 700, 1400)]
+    assert [page.headers["x-total-count"] for page in pages] == ["2000"] * 3
+    tables = [Table.read(io.BytesIO(page.content), format="ascii.csv") for page in pages]
+    assert [len(table) for table in tables] == [700, 700, 600]
+    np.testing.assert_array_equal(np.concatenate([t["source_id"] for t in tables]), original["source_id"])
+    response = small.get(ERRORS, params={"format": "votable", "limit": MAX_DOWNLOAD_ROWS + 1})
+    assert response.status_code == 422 and response.json()["errors"][0]["loc"] == ["query", "limit"]
+
+
 def test_a_source_has_its_row_and_the_runs_period(small):
     stats = small.get("/api/runs/small-uniform/stats").json()
     row = {name: values[0] for name, values in _columns(small, source_id=42).items()}

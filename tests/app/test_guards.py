@@ -120,7 +120,8 @@ def test_a_public_bind_without_a_token_is_warned_about(settings):
 
 # --- the data-folder lock ----------------------------------------------------------------------------------
 
-HOLD = "import sys; from app.jobs.lock import DataDirLock; DataDirLock(sys.argv[1]).acquire(); print('held', flush=True); sys.stdin.read()"
+HOLD = ("import sys; from app.jobs.lock import DataDirLock; DataDirLock(sys.argv[1]).acquire(); "
+        "print('held', flush=True); sys.stdin.read()")
 TRY = "import sys; from app.jobs.lock import DataDirLock; DataDirLock(sys.argv[1]).acquire()"
 
 
@@ -135,6 +136,32 @@ def test_a_second_process_cannot_take_the_folder(tmp_path):
     finally:
         holder.communicate("", timeout=30)
     assert subprocess.run([sys.executable, "-c", TRY, str(tmp_path)], cwd=REPO).returncode == 0  # released on exit
+
+
+HOLD_DATABASE = ("import sys; from app.jobs.lock import DatabaseLock; DatabaseLock(sys.argv[1]).acquire(); "
+                 "print('held', flush=True); sys.stdin.read()")
+
+
+def test_an_app_on_another_folder_but_a_held_database_does_not_start(settings, tmp_path):
+    """GAIAREL_DATABASE_PATH shared by two data folders: the database's own lock refuses the second server before
+    it recovers anything (the first server's running run stays running)."""
+    database = tmp_path / "shared" / "jobs.sqlite3"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_DATABASE, str(database)], cwd=REPO,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        store = RunStore(database)
+        store.initialize()
+        store.add("live", {})
+        assert store.claim_next(1).record.status == "running"
+        with pytest.raises(DataDirLocked, match="the job database .* GAIAREL_DATABASE_PATH"):
+            with TestClient(create_app(settings(database_path=database))):
+                pass
+        assert store.get("live").status == "running" and store.get("live").error is None
+        # the data folder's lock, taken first, was let go again: another process can take it
+        assert subprocess.run([sys.executable, "-c", TRY, str(tmp_path / "data")], cwd=REPO).returncode == 0
+    finally:
+        holder.communicate("", timeout=30)
 
 
 def test_the_lock_is_reentrant_within_a_process(tmp_path):

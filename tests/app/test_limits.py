@@ -90,7 +90,8 @@ def test_limits_are_published(client):
     limits = client.get("/api/limits").json()
     assert limits == {"max_sources": 200_000, "max_observations": 2e7, "max_memory_gib": 8.0,
                       "max_iterations": 1000, "max_span_years": 20.0, "run_time_limit_s": 3600.0,
-                      "max_queued_runs": 20, "max_track_samples": 40_000}
+                      "max_queued_runs": 20, "max_track_samples": 40_000, "request_budget_s": 30.0,
+                      "request_slots": 2}
 
 
 def test_a_full_queue_answers_429_with_retry_after(make_client):

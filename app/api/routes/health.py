@@ -1,5 +1,7 @@
 """/api/health: liveness and run counts; /api/limits: what the service accepts."""
 
+import asyncio
+
 from fastapi import APIRouter
 
 from app import __version__
@@ -12,9 +14,10 @@ LIMIT_FIELDS = tuple(Limits.model_fields)
 
 
 @router.get("/health", response_model=Health)
-def get_health(service: RunServiceDep) -> Health:
-    """The service is up; how many runs are in each status."""
-    return Health(version=__version__, runs=service.status_counts())
+async def get_health(service: RunServiceDep) -> Health:
+    """The service is up; how many runs are in each status. Answered off the request thread pool, so requests
+    that hold its threads never delay it."""
+    return Health(version=__version__, runs=await asyncio.to_thread(service.status_counts))
 
 
 @router.get("/limits", response_model=Limits)

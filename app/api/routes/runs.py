@@ -5,8 +5,8 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query, Request, Response
 from fastapi.responses import FileResponse
 
-from app.api.deps import PageDep, RunServiceDep, TokenDep
-from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.api.deps import PageDep, RunServiceDep, SlotsDep, TokenDep
+from app.api.problems import AUTH_RESPONSES, BUSY_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
 from app.api.strict import strict_body
 from app.jobs.store import RUN_ID_RE
 from app.schemas import (
@@ -70,16 +70,25 @@ _FILE_RESPONSES = {200: {"content": {media_type: {"schema": {"type": "string", "
                                      for _, media_type, _ in results.DOWNLOADS.values()}}}
 
 
-@router.get("/{run_id}/errors", response_model=ErrorTable, responses=_FILE_RESPONSES)
-def get_errors(run_id: RunId, query: Annotated[ErrorQuery, Query()], service: RunServiceDep):
-    """Per-source errors (errors.fits) of the rows passing the filters (a HEALPix pixel, a cone, a source id):
-    JSON columns, rows offset..offset+limit; or every selected row as a CSV, FITS or VOTable download."""
+def _errors(run_id: str, query: ErrorQuery, service) -> Response:
     columns = results.selected_rows(service.folder_and_stats(run_id)[0], query)
     if query.format == "json":
-        return results.error_page(columns, query.offset, query.limit)
-    content, media_type, suffix = results.error_download(columns, query.format)
+        return Response(results.error_page(columns, query.offset, query.limit).model_dump_json(),
+                        media_type="application/json")
+    content, media_type, suffix, total = results.error_download(columns, query.format, query.offset, query.limit)
     return Response(content, media_type=media_type,
-                    headers={"Content-Disposition": f'attachment; filename="{run_id}-errors.{suffix}"'})
+                    headers={"Content-Disposition": f'attachment; filename="{run_id}-errors.{suffix}"',
+                             "X-Total-Count": str(total)})
+
+
+@router.get("/{run_id}/errors", response_model=ErrorTable, responses=_FILE_RESPONSES | BUSY_RESPONSES)
+async def get_errors(run_id: RunId, query: Annotated[ErrorQuery, Query()], service: RunServiceDep,
+                     slots: SlotsDep):
+    """Per-source errors (errors.fits) of the rows passing the filters (a HEALPix pixel, a cone, a source id),
+    rows offset..offset+limit: JSON columns, or a CSV, FITS or VOTable download of at most max_download_rows
+    rows (X-Total-Count: the rows selected). 429 while every download slot is busy."""
+    results.check_download(query)
+    return await slots.download.run(_errors, run_id, query, service)
 
 
 @router.get("/{run_id}/sources/{source_id}", response_model=SourceDetail)

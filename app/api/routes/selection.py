@@ -7,16 +7,16 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Path, Request, Response
 from pydantic import BaseModel, Field
 
-from app.api.deps import PageDep, SelectionServiceDep, SettingsDep, TokenDep
-from app.api.problems import AUTH_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
+from app.api.deps import PageDep, SelectionServiceDep, SettingsDep, SlotsDep, TokenDep
+from app.api.problems import AUTH_RESPONSES, BUSY_RESPONSES, PROBLEM_RESPONSES, QUEUE_RESPONSES
 from app.api.strict import strict_body
 from app.jobs.store import RUN_ID_RE
-from app.schemas import SERVED_BODIES_DESCRIPTION, JobCreated, JobDeletion, SelectionJob, SelectionJobList
+from app.schemas import JobCreated, JobDeletion, SelectionJob, SelectionJobList, ServedBodies
 from app.services import selection as service
 from core.experiment.config import KeplerianBody
 from core.experiment.cross_section import CrossSectionConfig
 from core.experiment.scenarios import MissionScenario
-from core.experiment.selection import SelectionConfig
+from core.experiment.selection import CANDIDATE_NAMES, SelectionConfig
 from core.experiment.star_lensing import StarLensingConfig
 from core.vocabulary import CATALOG_NAMES
 
@@ -24,10 +24,13 @@ router = APIRouter(tags=["selection"], responses=PROBLEM_RESPONSES)
 
 
 class SelectionRequest(SelectionConfig):
-    """The fields of `gaiarel select`; a built-in catalogue, user bodies by their elements."""
+    """The fields of `gaiarel select`; a built-in catalogue, user bodies by their elements (at most
+    app.schemas.MAX_USER_BODIES)."""
 
     catalog: Literal[CATALOG_NAMES] = "gaia-bright"
-    bodies: list[KeplerianBody] = Field(default_factory=list, description=SERVED_BODIES_DESCRIPTION)
+    candidates: list[Literal[CANDIDATE_NAMES]] = Field(default_factory=lambda: list(CANDIDATE_NAMES),
+                                                     max_length=len(CANDIDATE_NAMES), description="candidate bodies")
+    bodies: ServedBodies = Field(default_factory=list)
 
 
 class CrossSectionRequest(CrossSectionConfig):
@@ -113,21 +116,25 @@ class CrossSection(BaseModel):
 
 
 @router.post("/selection", response_model=Selection, dependencies=[TokenDep, strict_body(SelectionRequest)],
-             responses=AUTH_RESPONSES)
-def post_selection(config: SelectionRequest, settings: SettingsDep) -> dict:
+             responses=AUTH_RESPONSES | BUSY_RESPONSES)
+async def post_selection(config: SelectionRequest, settings: SettingsDep, slots: SlotsDep):
     """Rank the candidate bodies by E%(E) from the analytic model and return the minimal set a model must
     contain so that at most `fraction` of the sources have an error >= `accuracy_uas`; borderline candidates
-    are confirmed with the global solve when `confirm_sources` > 0. Computed in the request (sizes capped: 422
-    names the field)."""
-    return service.selection(config, settings.max_sources)
+    are confirmed with the global solve when `confirm_sources` > 0. Computed in the request: priced first
+    (422 naming `sources`, `bodies` or `confirm_sources` beyond request_budget_s; POST /api/selections runs it
+    as a job), 429 while every compute slot is busy."""
+    service.check_selection(config, settings.max_sources, settings.request_budget_s)
+    return await slots.compute.json(Selection, service.selection, config)
 
 
 @router.post("/cross-section", response_model=CrossSection,
-             dependencies=[TokenDep, strict_body(CrossSectionRequest)], responses=AUTH_RESPONSES)
-def post_cross_section(config: CrossSectionRequest, settings: SettingsDep) -> dict:
+             dependencies=[TokenDep, strict_body(CrossSectionRequest)], responses=AUTH_RESPONSES | BUSY_RESPONSES)
+async def post_cross_section(config: CrossSectionRequest, settings: SettingsDep, slots: SlotsDep):
     """A body's 2 m / |x_oB(t)| over the mission and the fractions of the sky and of a catalogue whose
-    deflection exceeds `level_uas` at least once."""
-    return service.cross_section(config, settings.max_sources)
+    deflection exceeds `level_uas` at least once. Priced first (422 at `sources` beyond request_budget_s), 429
+    while every compute slot is busy."""
+    service.check_cross_section(config, settings.max_sources, settings.request_budget_s)
+    return await slots.compute.json(CrossSection, service.cross_section, config)
 
 
 class LensSeries(BaseModel):
@@ -154,12 +161,15 @@ class StarLensing(BaseModel):
 
 
 @router.post("/star-lensing", response_model=StarLensing, dependencies=[TokenDep, strict_body(StarLensingConfig)],
-             responses=AUTH_RESPONSES)
-def post_star_lensing(config: StarLensingConfig, settings: SettingsDep) -> dict:
+             responses=AUTH_RESPONSES | BUSY_RESPONSES)
+async def post_star_lensing(config: StarLensingConfig, settings: SettingsDep, slots: SlotsDep):
     """A shipped lens (alpha-cen) or a user star deflecting a source at `offset_arcsec` and `position_angle_deg`
     from it at `source_distance_pc`: the deflection over the period and the position, parallax and
-    proper-motion errors of the analytic model and of the solve with the attitude fixed."""
-    return service.star_lensing(config, settings.max_track_samples, settings.cost_limits.max_span_days)
+    proper-motion errors of the analytic model and of the solve with the attitude fixed. Priced first (422 at
+    `end` beyond request_budget_s), 429 while every compute slot is busy."""
+    service.check_star_lensing(config, settings.max_track_samples, settings.cost_limits.max_span_days,
+                               settings.request_budget_s)
+    return await slots.compute.json(StarLensing, service.star_lensing, config)
 
 
 SelectionId = Annotated[str, Path(pattern=f"^{RUN_ID_RE.pattern}$", description="selection id (uuid hex)")]
