@@ -320,6 +320,46 @@ def _run_solve(args):
         _report_run(args, run_pipeline(config, args.out, progress=progress_bar(), cluster=cluster))
 
 
+def _number_list(kind, option):
+    """argparse type of a comma-separated list of numbers ('auto' allowed for floats: None)."""
+    def parse(text):
+        try:
+            return [None if kind is float and item.strip() == "auto" else kind(item) for item in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be comma-separated numbers, got {text!r}") from None
+    return parse
+
+
+def _run_convergence(args, config):
+    from core.experiment.config import KNOT_SECONDS_RANGE
+    from core.experiment.convergence import TABLE_KAPPA, run_convergence
+    from core.products.compare import interval_text
+
+    for knot in args.knots:
+        if knot is not None and not KNOT_SECONDS_RANGE[0] <= knot <= KNOT_SECONDS_RANGE[1]:
+            raise ValueError(f"--knots: each interval must lie within {KNOT_SECONDS_RANGE[0]:g}.."
+                             f"{KNOT_SECONDS_RANGE[1]:g} s, got {knot:g}")
+    primaries = args.primaries or [config.primary_sources]
+    if min(primaries) < 1:
+        raise ValueError(f"--primaries: each number must be at least 1, got {min(primaries)}")
+    document = run_convergence(config, args.knots, primaries, args.out, progress=progress_bar())
+    if args.json:
+        return _print_json(document)
+    print(f"convergence folder: {args.out} ({document['timings_s']['total']:.0f} s)")
+    heads = "".join(f"{'E%(' + format(k, 'g') + ')':>9}{'95 %':>19}" for k in TABLE_KAPPA)
+    print(f"{'missing':<24}{'knots [s]':>10}{'primaries':>10}{heads}{'max [uas]':>12}{'zp fit [uas]':>14}{'+-':>8}"
+          f"{'rho_att':>8}")
+    for row in document["rows"]:
+        zp = row["fitted_zero_point_uas"]
+        fitted = (f"{zp:>14.4f}{row['fitted_zero_point_sigma_uas']:>8.3f}"
+                  f"{row['zero_point_correlation_with_attitude']:>8.3f}" if zp is not None
+                  else f"{'not determined':>30}")
+        print(f"{row['label']:<24}{row['knot_seconds']:>10.0f}{row['primary_sources']:>10}"
+              + "".join(f"{e:>9.3f}{interval_text(ci):>19}" for e, ci in zip(row["E_percent"], row["E_percent_ci95"],
+                                                                                strict=True))
+              + f"{row['max_abs_error']:>12.4g}" + fitted)
+
+
 def _run_study(args):
     from core.experiment.config import StudyConfig
     from core.experiment.study import run_study
@@ -329,6 +369,9 @@ def _run_study(args):
     if args.combinations:
         fields["combinations"] = [[e.strip() for e in c.split("+") if e.strip()] for c in args.combinations]
     config = _validated_run(StudyConfig, fields, args.max_sources)
+    if args.knots or args.primaries:
+        args.knots = args.knots or [config.knot_seconds]
+        return _run_convergence(args, config)
     from core.experiment.cluster import cluster_client
 
     with cluster_client(_scheduler(args), args.workers) as cluster:
@@ -403,15 +446,24 @@ def _run_select(args):
         return _print_json(doc)
     print(f"Bodies a model must contain for errors < {config.accuracy_uas:g} uas in all but {doc['limit_percent']:g} % "
           f"of the sources ({config.scenario} mission, {doc['n_sources']} sources, analytic model)")
-    print(f"{'body':<12}{'GM [km^3/s^2]':>16}{'E% alone':>10}{'max [uas]':>12}")
+    from core.products.compare import interval_text
+
+    print(f"zero-point {doc['zero_point']} in every E% and max |error|")
+    print(f"{'body':<12}{'GM [km^3/s^2]':>16}{'E% alone':>10}{'95 % interval':>22}{'max [uas]':>12}")
     for row in doc["ranking"]:
         mark = "  borderline" if row["borderline"] else ""
-        print(f"{row['name']:<12}{row['gm_km3_s2']:>16.6g}{row['E_percent']:>10.3f}{row['max_abs_error_uas']:>12.4g}{mark}")
-    proof = "minimal" if doc["minimal_proven"] else "greedy, not proven minimal"
-    print(f"selected ({proof}): {', '.join(doc['selected']) or 'none'}; E% of the rest: {doc['E_percent_left']:.3f}")
+        print(f"{row['name']:<12}{row['gm_km3_s2']:>16.6g}{row['E_percent']:>10.3f}"
+              f"{interval_text(row['E_percent_ci95']):>22}{row['max_abs_error_uas']:>12.4g}{mark}")
+    proof = "minimal" if doc["minimal_proven"] else "not proven minimal"
+    print(f"selected ({proof}): {', '.join(doc['selected']) or 'none'}; E% of the rest: {doc['E_percent_left']:.3f} "
+          f"{interval_text(doc['E_percent_left_ci95'])}")
+    print(doc["support"]["statement"])
     for row in doc["confirmation"]:
-        print(f"global solve ({row['n_sources']} sources): {row['name']} E% {row['solve_E_percent']:.3f} vs analytic "
-              f"{row['analytic_E_percent']:.3f} -> {'agrees' if row['agree'] else 'DISAGREES'}")
+        print(f"global solve ({row['n_sources']} sources) without {row['name']}: E% {row['solve_E_percent']:.3f} "
+              f"{interval_text(row['solve_E_percent_ci95'])} vs analytic {row['analytic_E_percent']:.3f}: "
+              f"{row['action']}")
+    if doc["changed_by_confirmation"]:
+        print("the global solve changed the selection")
     if doc["confirmation_note"]:
         print(doc["confirmation_note"])
 
@@ -579,7 +631,12 @@ def build_parser(argv=None):
                       flags={"combinations": "--combination"}, repeatable=("combinations",))
     _add_extra_deflector(p, True, extra_help + "; each adds a row fitted with FULL (repeatable)")
     _add_cluster_options(p)
-    _add_run_io(p, "gaiarel-study", "print study.json")
+    p.add_argument("--knots", type=_number_list(float, "--knots"), default=None, metavar="S1,S2,...",
+                   help="convergence study: refit the study for each attitude knot interval (s; 'auto' for the "
+                   "automatic one), writing convergence.json and .csv (docs/solver.md)")
+    p.add_argument("--primaries", type=_number_list(int, "--primaries"), default=None, metavar="N1,N2,...",
+                   help="convergence study: and for each number of primary sources (default: --primary-sources)")
+    _add_run_io(p, "gaiarel-study", "print study.json (convergence.json with --knots)")
     p.set_defaults(run=_run_study)
 
     p = sub.add_parser("analytic", help="the simplified analytic error model of one missing deflector (no attitude)")

@@ -10,14 +10,21 @@ scanning law; transits occulted by any candidate are dropped for all, so the des
 every body and the errors of a set of bodies left out are the sums of theirs (the fit is linear in the signal).
 The global parallax zero-point is removed as in stats.json. Then
 
-* ranking: the candidates by E%(E) alone (largest first);
+Every E% is a binomial proportion with its Wilson 95 % interval (core.products.stats.wilson_interval), and one
+convention holds throughout (`zero_point`: the global parallax zero-point "removed", the default, or "kept"):
+
+* ranking: the candidates by E%(E) alone (largest first), each with its interval and its max |error|;
+  borderline: 100 F inside the interval (or, with `borderline_factor` > 1, E%(E) within that factor of 100 F);
 * selection: greedy, starting from every candidate left out, the body whose inclusion lowers E%(E) of the
   rest most is added until E%(E) <= 100 F; then every smaller subset is tried (up to MAX_SUBSETS_TRIED), which
   finds a smaller set or proves the greedy one minimal (`minimal_proven`);
-* confirmation: each borderline candidate (E%(E) alone within a factor `borderline_factor` of 100 F) is
-  refitted with core.experiment.pipeline (the scenario's period and scanning law) at `confirm_sources` sources,
-  left out of the fitting model (a body outside FULL: added to the generating one), and the analytic E%(E) at
-  the same n is set beside it.
+* confirmation (`confirm_sources` > 0): the whole set left out is refitted at once with core.experiment.pipeline
+  (the scenario's period and scanning law; bodies outside FULL added to the generating model). Where the solve
+  disagrees (its E%(E) of the rest above 100 F), the left-out body of largest analytic E% is added and the rest
+  solved again; where it agrees, a selected borderline body is tried out of the model (kept out when the solve
+  still agrees); at most MAX_CONFIRM_SOLVES solves. The selection follows the solve (`changed_by_confirmation`);
+* support: how many sources the answer rests on and the interval of E%(rest) against 100 F (`confident` when
+  the whole interval lies below it).
 """
 
 import itertools
@@ -37,7 +44,14 @@ from core.physics.ephemeris import default_ephemeris
 from core.physics.grem import RelativityModel
 from core.physics.observer import DEFAULT_OBSERVER, OBSERVERS, gaia_observer
 from core.products.runfolder import read_errors
-from core.products.stats import PARALLAX_COLUMN, e_percent, parallax_zero_point_rule, parallax_zero_point_uas
+from core.products.stats import (
+    PARALLAX_COLUMN,
+    e_percent,
+    max_abs_error_at,
+    parallax_zero_point_rule,
+    parallax_zero_point_uas,
+    percent_ci95,
+)
 from core.survey.catalog import load_catalog
 from core.survey.observations import occulted_transits
 from core.survey.transits import find_transits
@@ -48,6 +62,8 @@ CANDIDATE_NAMES = NAMED_BODIES
 MAX_SUBSETS_TRIED = 2000
 # Static range of the required accuracy (the CLI and the API validate through these models).
 ACCURACY_UAS_RANGE = (1e-6, 1e6)
+# At most this many global solves confirm one selection.
+MAX_CONFIRM_SOLVES = 4
 
 
 class SelectionConfig(BaseModel):
@@ -68,7 +84,10 @@ class SelectionConfig(BaseModel):
     catalog: str = Field("gaia-bright", min_length=1, description="'gaia-bright', 'uniform' or a file path")
     confirm_sources: int = Field(0, ge=0, le=5_000_000, description="sources of the global solve that confirms "
                                  "the borderline candidates (0: no confirmation)")
-    borderline_factor: float = Field(3.0, ge=1, le=1e6, description="borderline: E%(E) within this factor of 100 F")
+    borderline_factor: float = Field(1.0, ge=1, le=1e6, description="borderline: 100 F inside the 95 % interval of "
+                                     "E%(E) alone, or (factor > 1) E%(E) within this factor of 100 F")
+    zero_point: Literal["removed", "kept"] = Field("removed", description="the convention of every E% and max "
+                                                   "|error|: the global parallax zero-point removed (default) or kept")
     seed: int = Field(0, ge=0, description="seed of the catalogue subset")
     observer: Literal[OBSERVERS] = Field(DEFAULT_OBSERVER, description=OBSERVER_DESCRIPTION)
 
@@ -127,23 +146,40 @@ class Evaluator:
     """E%(E) of the summed errors of a set of bodies, with the global parallax zero-point removed where the
     stats rule (core.products.stats.parallax_zero_point_rule) allows it, over the solvable sources."""
 
-    def __init__(self, errors, catalog, solvable, accuracy_uas):
+    def __init__(self, errors, catalog, solvable, accuracy_uas, zero_point="removed"):
         self.names = list(errors)
         self.stack = np.stack([errors[n][solvable] for n in self.names])  # (K, N, 5)
-        self.remove_zero_point = parallax_zero_point_rule(catalog.ra_rad[solvable], catalog.dec_rad[solvable])[0]
+        self.source_id = np.asarray(catalog.source_id)[solvable]
+        self.remove_zero_point = zero_point == "removed" and parallax_zero_point_rule(catalog.ra_rad[solvable],
+                                                                                      catalog.dec_rad[solvable])[0]
         self.accuracy_uas = accuracy_uas
+
+    def errors(self, names):
+        """The summed errors (N, 5) of the bodies `names` left out together, in the evaluator's convention."""
+        total = self.stack[[self.names.index(n) for n in names]].sum(axis=0)
+        if self.remove_zero_point:
+            total[:, PARALLAX_COLUMN] -= parallax_zero_point_uas(total[:, PARALLAX_COLUMN])
+        return total
+
+    @property
+    def n_sources(self):
+        return self.stack.shape[1]
 
     def e_percent(self, names):
         """E%(E) of the bodies `names` left out together (0 for none)."""
         if not names:
             return 0.0
-        total = self.stack[[self.names.index(n) for n in names]].sum(axis=0)
-        if self.remove_zero_point:
-            total[:, PARALLAX_COLUMN] -= parallax_zero_point_uas(total[:, PARALLAX_COLUMN])
-        return float(e_percent(total, [self.accuracy_uas])[0])
+        return float(e_percent(self.errors(names), [self.accuracy_uas])[0])
+
+    def e_percent_ci95(self, names):
+        """Wilson 95 % interval [lo, hi] (percent) of e_percent(names)."""
+        return percent_ci95([self.e_percent(names)], self.n_sources)[0]
 
     def max_abs_uas(self, name):
-        return float(np.max(np.abs(self.stack[self.names.index(name)])))
+        return float(np.max(np.abs(self.errors([name]))))
+
+    def max_abs_source_id(self, name):
+        return int(self.source_id[max_abs_error_at(self.errors([name]))[0]])
 
 
 def greedy_selection(evaluator, limit_percent):
@@ -172,70 +208,117 @@ def smallest_set(evaluator, greedy, limit_percent):
     return greedy, True
 
 
-def solve_e_percent(config, body, accuracy_uas):
-    """E%(E) of the global solve at config.confirm_sources with `body` (a name, or a user body) left out (frame
-    and zero-point removed as in its stats.json)."""
+def solve_e_percent(config, left_out):
+    """(E%(E), its Wilson 95 % interval, n sources) of the global solve at config.confirm_sources with the bodies
+    `left_out` (names, or user bodies) all left out together, in the config's zero-point convention (frame
+    removed as in its stats.json)."""
     scenario = PRESETS[config.scenario]
-    left_out = {"missing": [body]} if isinstance(body, str) else {"missing": [], "bodies": [body]}
+    names = [body for body in left_out if isinstance(body, str)]
+    bodies = [body for body in left_out if not isinstance(body, str)]
     run = RunConfig(start=scenario.start, end=scenario.end, **scenario.law_constants(), sources=config.confirm_sources,
-                    catalog=config.catalog, seed=config.seed, observer=config.observer, **left_out)
+                    catalog=config.catalog, seed=config.seed, observer=config.observer, missing=names, bodies=bodies,
+                    keep_parallax_zero_point=config.zero_point == "kept")
     with tempfile.TemporaryDirectory(prefix="gaiarel-select-") as folder:
         run_pipeline(run, folder)
         table = read_errors(folder)
     errors = np.stack([np.asarray(table[f"d_{p}"], dtype=float) for p in PARAMETERS], axis=-1)
-    return float(e_percent(errors[np.all(np.isfinite(errors), axis=1)], [accuracy_uas])[0])
+    errors = errors[np.all(np.isfinite(errors), axis=1)]
+    value = float(e_percent(errors, [config.accuracy_uas])[0])
+    return value, percent_ci95([value], len(errors))[0], int(len(errors))
 
 
-def confirm_borderline(config, borderline, limit_percent, progress=no_progress):
-    """(rows {name, n_sources, analytic_E_percent, solve_E_percent, agree} for the borderline candidates, note
-    when some are left unconfirmed)."""
-    if not borderline:
-        return [], None
-    if config.confirm_sources == 0:
-        return [], f"borderline, not confirmed (confirm_sources is 0): {', '.join(borderline)}"
+def confirm_selection(config, evaluator, selected, borderline, limit_percent, solve=None, progress=no_progress):
+    """(selected, rows, changed): the global solve of the whole set left out, which changes the selection where
+    it disagrees (module docstring). `solve(left_out)` -> (E%, [lo, hi], n), default solve_e_percent; rows: one
+    per solve, {name (the left-out set joined by '+'), left_out, n_sources, analytic_E_percent, solve_E_percent,
+    solve_E_percent_ci95, agree, action}."""
+    solve = solve or (lambda left_out: solve_e_percent(config, left_out))
     user_bodies = {body.name: body for body in config.bodies}
-    small = config.model_copy(update={"candidates": [n for n in borderline if n not in user_bodies],
-                                      "bodies": [user_bodies[n] for n in borderline if n in user_bodies]})
-    errors, catalog, solvable, _ = candidate_errors(small, config.confirm_sources)
-    evaluator = Evaluator(errors, catalog, solvable, config.accuracy_uas)
-    rows = []
-    for i, name in enumerate(borderline):
-        progress("confirm", i / len(borderline))
-        analytic = evaluator.e_percent([name])
-        solve = solve_e_percent(config, user_bodies.get(name, name), config.accuracy_uas)
-        rows.append({"name": name, "n_sources": config.confirm_sources, "analytic_E_percent": analytic,
-                     "solve_E_percent": solve, "agree": (analytic > limit_percent) == (solve > limit_percent)})
-    return rows, None
+    selected, rows, changed, confirmed, tried_out = list(selected), [], False, False, set()
+    for i in range(MAX_CONFIRM_SOLVES):
+        progress("confirm", i / MAX_CONFIRM_SOLVES)
+        candidate = None  # once confirmed: a selected borderline body tried out of the model
+        if confirmed:
+            candidate = next((n for n in reversed(selected) if n in borderline and n not in tried_out), None)
+            if candidate is None:
+                break
+            tried_out.add(candidate)
+        trial = [n for n in selected if n != candidate]
+        left_out = [n for n in evaluator.names if n not in trial]
+        value, interval, n = solve([user_bodies.get(name, name) for name in left_out])
+        agree = value <= limit_percent
+        row = {"name": "+".join(left_out) or "none", "left_out": left_out, "n_sources": n,
+               "analytic_E_percent": evaluator.e_percent(left_out), "solve_E_percent": value,
+               "solve_E_percent_ci95": interval, "agree": bool(agree)}
+        rows.append(row)
+        if candidate is not None:
+            row["action"] = f"{candidate} left out too: " + ("not needed, dropped" if agree else "needed, kept")
+            if agree:
+                selected, changed = trial, True
+        elif agree:
+            confirmed = True
+            row["action"] = "the solve confirms the selection"
+        elif not left_out:
+            row["action"] = "the solve disagrees with every candidate selected"
+            break
+        else:
+            added = max(left_out, key=lambda name: (evaluator.e_percent([name]), name in borderline))
+            selected, changed = selected + [added], True
+            tried_out.add(added)  # the solve needs it: not tried out again
+            row["action"] = f"the solve disagrees: {added} added"
+    return selected, rows, changed
+
+
+def support(evaluator, left_out, limit_percent):
+    """How strongly the analytic answer holds: sources, E%(rest) with its interval, and whether the interval
+    lies wholly below 100 F (confident) or straddles it."""
+    value, (lo, hi) = evaluator.e_percent(left_out), evaluator.e_percent_ci95(left_out)
+    confident = hi <= limit_percent
+    return {"n_sources": int(evaluator.n_sources), "E_percent_left": value, "E_percent_left_ci95": [lo, hi],
+            "limit_percent": limit_percent, "confident": bool(confident),
+            "statement": (f"E%(rest) {value:.3g} % (95 % interval {lo:.3g}-{hi:.3g} %) from {evaluator.n_sources} "
+                          f"sources: {'below' if confident else 'not clearly below'} the {limit_percent:g} % allowed"
+                          + ("" if confident else "; more sources (or a confirmation) would decide it"))}
 
 
 def run_selection(config: SelectionConfig, progress=None):
-    """The selection document: ranking, selected set, steps, confirmation of the borderline candidates."""
+    """The selection document: ranking, selected set, steps, confirmation by the global solve, support."""
     progress = progress or no_progress
     started = time.perf_counter()
     limit_percent = 100.0 * config.fraction
     errors, catalog, solvable, n_observations = candidate_errors(config, config.sources, progress)
-    evaluator = Evaluator(errors, catalog, solvable, config.accuracy_uas)
+    evaluator = Evaluator(errors, catalog, solvable, config.accuracy_uas, config.zero_point)
     deflectors = candidate_deflectors(config, default_ephemeris())
     ranking = [{"name": n, "gm_km3_s2": float(sum(d.gm_km3_s2 for d in deflectors[n])),
-                "E_percent": evaluator.e_percent([n]), "max_abs_error_uas": evaluator.max_abs_uas(n)}
-               for n in evaluator.names]
+                "E_percent": evaluator.e_percent([n]), "E_percent_ci95": evaluator.e_percent_ci95([n]),
+                "max_abs_error_uas": evaluator.max_abs_uas(n),
+                "max_abs_error_source_id": evaluator.max_abs_source_id(n)} for n in evaluator.names]
     ranking.sort(key=lambda r: (-r["E_percent"], -r["max_abs_error_uas"]))
     low, high = limit_percent / config.borderline_factor, limit_percent * config.borderline_factor
     for row in ranking:
-        row["borderline"] = bool(low <= row["E_percent"] <= high)
+        inside = row["E_percent_ci95"][0] <= limit_percent <= row["E_percent_ci95"][1]
+        row["borderline"] = bool(inside or (config.borderline_factor > 1 and low <= row["E_percent"] <= high))
     greedy, steps = greedy_selection(evaluator, limit_percent)
     selected, proven = smallest_set(evaluator, greedy, limit_percent)
-    confirmation, note = confirm_borderline(config, [r["name"] for r in ranking if r["borderline"]], limit_percent,
-                                            progress)
+    borderline = [r["name"] for r in ranking if r["borderline"]]
+    confirmation, changed, note = [], False, None
+    if config.confirm_sources:
+        selected, confirmation, changed = confirm_selection(config, evaluator, selected, borderline, limit_percent,
+                                                            progress=progress)
+    elif borderline:
+        note = f"borderline, not confirmed (confirm_sources is 0): {', '.join(borderline)}"
+    left_out = [n for n in evaluator.names if n not in selected]
     progress("done", 1.0)
     return {
         "config": config.model_dump(mode="json"),
         "scenario": PRESETS[config.scenario].model_dump(mode="json"),
         "accuracy_uas": config.accuracy_uas, "fraction": config.fraction, "limit_percent": limit_percent,
         "n_sources": int(np.count_nonzero(solvable)), "n_observations": n_observations,
-        "parallax_zero_point_removed": bool(evaluator.remove_zero_point),
-        "ranking": ranking, "selected": selected, "left_out": [n for n in evaluator.names if n not in selected],
-        "steps": steps, "E_percent_left": evaluator.e_percent([n for n in evaluator.names if n not in selected]),
-        "minimal_proven": proven, "confirmation": confirmation, "confirmation_note": note,
+        "parallax_zero_point_removed": bool(evaluator.remove_zero_point), "zero_point": config.zero_point,
+        "ranking": ranking, "selected": selected, "left_out": left_out,
+        "steps": steps, "E_percent_left": evaluator.e_percent(left_out),
+        "E_percent_left_ci95": evaluator.e_percent_ci95(left_out),
+        "minimal_proven": proven and not changed, "confirmation": confirmation, "confirmation_note": note,
+        "changed_by_confirmation": changed, "support": support(evaluator, left_out, limit_percent),
         "timings_s": {"total": round(time.perf_counter() - started, 3)},
     }

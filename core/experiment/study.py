@@ -80,6 +80,7 @@ def run_study(config: StudyConfig, out_dir, progress=None, cluster=None):
     clock.lap("statistics")
     document = {"config": config.model_dump(mode="json"), "kappa": doc["kappa"] if rows else [],
                 "n_sources": int(np.count_nonzero(refits.solvable)), "n_observations": refits.n_observations,
+                "knot_seconds": refits.knot_seconds,
                 "rows": rows, "timings_s": {**clock.timings, "total": round(time.perf_counter() - start, 3)}}
     (out_dir / "study.json").write_text(json.dumps(document, indent=1))
     write_table_csv(out_dir / "study.csv", document)

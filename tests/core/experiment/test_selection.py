@@ -11,6 +11,7 @@ from core.experiment.config import KeplerianBody, parse_user_body
 from core.experiment.selection import (
     Evaluator,
     SelectionConfig,
+    confirm_selection,
     greedy_selection,
     run_selection,
     smallest_set,
@@ -54,13 +55,66 @@ def test_one_body_e_percent_is_the_analytic_runs(tmp_path):
     assert document["n_observations"] == stats["n_observations"]
 
 
-def test_ranking_agrees_with_the_global_solve_on_the_borderline_cases():
+def test_the_confirmation_solves_the_whole_set_left_out():
+    """One global solve with every left-out body missing together; where it agrees the selection stands, the
+    analytic E% of that set is set beside it, and the answer states its support (sources, interval)."""
     config = SelectionConfig(accuracy_uas=1.0, fraction=0.003, candidates=["jupiter", "saturn", "neptune"],
                              confirm_sources=2000, **SMALL)
     document = run_selection(config)
-    borderline = [r["name"] for r in document["ranking"] if r["borderline"]]
-    assert borderline and [c["name"] for c in document["confirmation"]] == borderline
-    assert all(c["agree"] for c in document["confirmation"]), document["confirmation"]
+    first = document["confirmation"][0]
+    analytic_left_out = [n for n in ["jupiter", "saturn", "neptune"] if n not in first["left_out"]]
+    assert set(first["left_out"]) | set(analytic_left_out) == {"jupiter", "saturn", "neptune"}
+    assert first["n_sources"] == 2000 and first["solve_E_percent_ci95"][0] <= first["solve_E_percent"]
+    for row in document["confirmation"]:
+        assert row["agree"] == (row["solve_E_percent"] <= 100 * config.fraction)
+    assert document["support"]["n_sources"] == document["n_sources"]
+    lo, hi = document["E_percent_left_ci95"]
+    assert lo <= document["E_percent_left"] <= hi
+
+
+def test_a_disagreeing_confirmation_changes_the_selection():
+    """Constructed case: the analytic errors say nothing is needed (b, c below E), a stand-in solve says the set
+    left out fails while b is in it: the confirmation adds b (the largest analytic E% left out) and stops when the
+    solve agrees."""
+    evaluator = synthetic_evaluator({"a": 2.0, "b": 0.6, "c": 0.3})
+    selected, _ = greedy_selection(evaluator, limit_percent=0.0)
+    assert selected == ["a"]
+    config = SelectionConfig(accuracy_uas=1.0, fraction=0.01, candidates=["jupiter"])
+    solves = []
+
+    def solve(left_out):
+        solves.append(list(left_out))
+        return (50.0 if "b" in left_out else 0.0), [40.0, 60.0], 10
+
+    chosen, rows, changed = confirm_selection(config, evaluator, selected, [], 1.0, solve=solve)
+    assert chosen == ["a", "b"] and changed
+    assert solves == [["b", "c"], ["c"]]
+    assert [r["agree"] for r in rows] == [False, True] and "b added" in rows[0]["action"]
+
+
+def test_an_agreeing_confirmation_drops_a_borderline_body_it_does_not_need():
+    evaluator = synthetic_evaluator({"a": 2.0, "b": 1.5, "c": 0.3})
+    config = SelectionConfig(accuracy_uas=1.0, fraction=0.01, candidates=["jupiter"])
+
+    def solve(left_out):
+        return (50.0 if "a" in left_out else 0.0), [0.0, 1.0], 10
+
+    chosen, rows, changed = confirm_selection(config, evaluator, ["a", "b"], ["b"], 1.0, solve=solve)
+    assert chosen == ["a"] and changed and rows[-1]["action"].startswith("b left out too: not needed")
+
+
+def test_the_zero_point_convention_holds_for_the_ranking():
+    """One convention for E% and max |error|: a pure parallax offset is an error when kept, none when removed."""
+    n = 2000
+    rng = np.random.default_rng(1)
+    catalog = Catalog("t", np.arange(n), rng.uniform(0, 2 * np.pi, n), np.arcsin(rng.uniform(-1, 1, n)),
+                      np.ones(n), np.zeros(n), np.zeros(n))
+    errors = {"offset": np.zeros((n, 5))}
+    errors["offset"][:, 2] = 3.0
+    removed = Evaluator(errors, catalog, np.ones(n, bool), 1.0, "removed")
+    kept = Evaluator(errors, catalog, np.ones(n, bool), 1.0, "kept")
+    assert removed.e_percent(["offset"]) == 0.0 and removed.max_abs_uas("offset") == pytest.approx(0.0, abs=1e-12)
+    assert kept.e_percent(["offset"]) == 100.0 and kept.max_abs_uas("offset") == 3.0
 
 
 def synthetic_evaluator(values_uas):
