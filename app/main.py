@@ -47,7 +47,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 yield
             finally:
                 await asyncio.to_thread(manager.stop, settings.requeue_interrupted)
-                slots.shutdown()
 
     app = FastAPI(
         title="gaiarel",

@@ -57,7 +57,7 @@ class Settings(BaseSettings):
                                     "above it 422 naming the field")
     request_slots: int = Field(2, ge=1, le=32, description="heavy requests of each kind served at once (selection, "
                                "cross section and star lensing; track and encounter; error pages and downloads), "
-                               "each kind on threads of its own; one more answers 429 with Retry-After")
+                               "in request worker processes; one more answers 429 with Retry-After")
     trusted_hosts: Annotated[list[str], NoDecode] = Field(
         default_factory=lambda: list(LOOPBACK_HOSTS), description="Host header values served (others: 400), "
         "comma-separated or JSON; '*' serves any; the dashboard's websocket also needs its Origin among them "

@@ -1,11 +1,16 @@
 """Bounded work inside requests: each kind of heavy request (computations, tracks, downloads and error pages)
-runs on its own small thread pool, never on the server's request thread pool, and a full pool refuses at once
-(429 with Retry-After) instead of queueing threads; the event loop, /api/health and small reads stay free.
+has `slots` admissions of its own and runs in a pool of worker processes shared by the server process, never on
+its request thread pool nor under its interpreter lock; a kind whose slots are all taken refuses at once (429
+with Retry-After) instead of queueing. The event loop, /api/health and small reads stay free.
+
+What a slot runs is a module-level function of picklable arguments; its answer comes back as the encoded JSON
+(or file) bytes, so the server process neither computes nor validates nor encodes a large document.
 """
 
 import asyncio
+import multiprocessing
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 
 from fastapi.responses import Response
 from pydantic import BaseModel
@@ -14,48 +19,53 @@ from app.services.errors import Busy
 
 # The Retry-After of a 429 from full slots: requests inside a budget of seconds free them soon.
 BUSY_RETRY_AFTER_S = 5
+KINDS = ("compute", "track", "download")
+
+_pools: dict[int, ProcessPoolExecutor] = {}
+_pools_guard = threading.Lock()
+
+
+def shared_pool(workers: int) -> ProcessPoolExecutor:
+    """The process pool of `workers` request workers ('spawn', started on demand), shared by every app of this
+    server process with the same number of slots."""
+    with _pools_guard:
+        if workers not in _pools:
+            _pools[workers] = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        return _pools[workers]
+
+
+def encoded(model: type[BaseModel], function, *args) -> bytes:
+    """In a request worker: function(*args) validated by `model` and encoded as JSON."""
+    return model.model_validate(function(*args)).model_dump_json().encode()
 
 
 class ComputeSlots:
-    """At most `slots` calls at once on `slots` threads of their own; a call beyond is refused with Busy."""
+    """At most `slots` calls of one kind at once in the shared pool; a call beyond is refused with Busy."""
 
-    def __init__(self, name: str, slots: int, retry_after_s: int):
-        self.name, self.slots, self.retry_after_s = name, slots, retry_after_s
+    def __init__(self, name: str, slots: int, pool: ProcessPoolExecutor, retry_after_s: int):
+        self.name, self.slots, self.pool, self.retry_after_s = name, slots, pool, retry_after_s
         self._free = threading.BoundedSemaphore(slots)
-        self._executor = ThreadPoolExecutor(slots, thread_name_prefix=f"gaiarel-{name}")
 
     async def run(self, function, *args):
-        """function(*args) on one of the slots' threads; Busy (429, Retry-After) when every slot is taken."""
+        """function(*args) in a request worker process; Busy (429, Retry-After) when every slot is taken."""
         if not self._free.acquire(blocking=False):
             raise Busy(f"all {self.slots} {self.name} slots are busy; retry in {self.retry_after_s} s (or submit a "
                        "job)", self.retry_after_s)
         try:
-            return await asyncio.wrap_future(self._executor.submit(function, *args))
+            return await asyncio.wrap_future(self.pool.submit(function, *args))
         finally:
             self._free.release()
 
     async def json(self, model: type[BaseModel], function, *args) -> Response:
-        """function(*args) validated by `model` and encoded as JSON, all on a slot's thread (a large document's
-        validation and encoding would otherwise hold the event loop)."""
-        def encoded() -> bytes:
-            return model.model_validate(function(*args)).model_dump_json().encode()
-
-        return Response(await self.run(encoded), media_type="application/json")
-
-    def shutdown(self) -> None:
-        """Stop the threads once their calls are done."""
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        """function(*args) validated by `model` and encoded as JSON in a request worker, as the response."""
+        return Response(await self.run(encoded, model, function, *args), media_type="application/json")
 
 
 class RequestSlots:
     """The app's slots per kind of heavy request: `compute` (selection, cross section, star lensing), `track`
-    (track, encounter) and `download` (error pages and downloads), `slots` each (GAIAREL_REQUEST_SLOTS)."""
+    (track, encounter) and `download` (error pages and downloads), `slots` each (GAIAREL_REQUEST_SLOTS), over
+    one shared pool of 3 x slots worker processes."""
 
     def __init__(self, slots: int, retry_after_s: int = BUSY_RETRY_AFTER_S):
-        self.compute = ComputeSlots("compute", slots, retry_after_s)
-        self.track = ComputeSlots("track", slots, retry_after_s)
-        self.download = ComputeSlots("download", slots, retry_after_s)
-
-    def shutdown(self) -> None:
-        for slots in (self.compute, self.track, self.download):
-            slots.shutdown()
+        pool = shared_pool(len(KINDS) * slots)
+        self.compute, self.track, self.download = (ComputeSlots(kind, slots, pool, retry_after_s) for kind in KINDS)

@@ -1,8 +1,16 @@
 """Errors the services raise; the API turns each into an RFC 9457 problem with its status."""
 
 
+def _restored(cls, args: tuple, state: dict) -> "ServiceError":
+    error = cls.__new__(cls)
+    Exception.__init__(error, *args)
+    error.__dict__.update(state)
+    return error
+
+
 class ServiceError(Exception):
-    """Base class: an HTTP status, a short title and a one-line detail."""
+    """Base class: an HTTP status, a short title and a one-line detail. Picklable whatever a subclass's
+    constructor takes (raised in a request worker process, re-raised in the server)."""
 
     status = 500
     title = "Internal Server Error"
@@ -11,6 +19,9 @@ class ServiceError(Exception):
     def __init__(self, detail: str):
         super().__init__(detail)
         self.detail = detail
+
+    def __reduce__(self):
+        return _restored, (type(self), self.args, self.__dict__)
 
 
 class NotFound(ServiceError):

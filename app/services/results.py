@@ -206,9 +206,10 @@ def selected_rows(folder: Path, query: ErrorQuery) -> dict[str, np.ndarray]:
     with reading(runfolder.ERRORS_FILE):
         table = Table.read(runfolder.errors_path(folder), memmap=True)
         rows = np.flatnonzero(_selection(table, query))
-    index = run_index(folder)
+        has_pm = set(PROPER_MOTION_COLUMNS) <= set(table.colnames)
+    proper_motions = None if has_pm else run_index(folder).proper_motions  # a schema-2 table lacks them
     with reading(runfolder.ERRORS_FILE):
-        return _columns(table, rows, index.proper_motions)
+        return _columns(table, rows, proper_motions)
 
 
 def _plain(values: np.ndarray) -> list:
@@ -245,6 +246,16 @@ def error_download(columns: dict[str, np.ndarray], file_format: str, offset: int
     table.write(buffer, format=astropy_format)
     content = buffer.getvalue()
     return content.encode() if isinstance(content, str) else content, media_type, suffix, total
+
+
+def error_answer(folder: Path, query: ErrorQuery) -> tuple[bytes, str, str | None, int]:
+    """(content, media type, file suffix or None for a JSON page, rows selected) of a run folder's errors for
+    `query`: what GET /api/runs/{id}/errors answers, computed in a request worker."""
+    columns = selected_rows(folder, query)
+    if query.format == "json":
+        page = error_page(columns, query.offset, query.limit)
+        return page.model_dump_json().encode(), "application/json", None, page.count
+    return error_download(columns, query.format, query.offset, query.limit)
 
 
 def _unit(column: str) -> str | None:

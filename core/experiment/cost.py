@@ -10,7 +10,9 @@ ranges of the model only.
 The coefficients are measured (uniform catalogue, DE421, peak RSS of `run_pipeline`, 2026-12 pipeline):
 20,000 sources over 1 year (353k observations) 0.36 GB, over 5 years (1.76M observations) 0.61 GB;
 100,000 sources over 2 years (3.5M observations) 0.98 GB; 2,000 sources over 6 months with 10-s knots
-(1.6M spline coefficients per axis) 1.61 GB. The model over-estimates each of these by 5-25 %.
+(1.6M spline coefficients per axis) 1.61 GB. The model over-estimates each of these by 5-25 %. Studies
+(core.experiment.study, 10,000 uniform sources over 1 year, 182k observations in the system) with 1, 21 and 61
+truncations peaked at 0.41, 0.62 and 0.92 GB; the model gives 0.40, 0.64 and 1.12 GB (-2 %, +3 %, +22 %).
 Pure Python, no numerical imports (the API process imports it).
 """
 
@@ -47,8 +49,8 @@ BYTES_PER_SOURCE = 1e3
 BYTES_PER_SYSTEM_OBSERVATION = 170.0
 BYTES_PER_STORED_OBSERVATION = 30.0
 BYTES_PER_ATTITUDE_COEFFICIENT = 280.0  # per axis: (11 + 1) band rows x 8 bytes, twice, and vectors
-# Each further truncation of a study: its residuals (2 x float64 per observation in the system) and its
-# errors (5 x float64 per source).
+# Each further truncation of a study: its residuals, signals and solver vectors (measured ~50-60 bytes per
+# observation in the system and truncation, 2026-12) and its errors (5 x float64 per source).
 BYTES_PER_TRUNCATION_OBSERVATION = 64.0
 BYTES_PER_TRUNCATION_SOURCE = 40.0
 # Sources observed and solved per batch once the attitude is known (core.experiment.pipeline.solve_secondaries).

@@ -62,22 +62,37 @@ def test_list_fields_have_a_maximum_length(idle, path, body, field):
     assert problem["errors"][0]["loc"][:2] == ["body", field], problem
 
 
-def test_full_slots_answer_busy_at_once_and_free_again():
-    slots = ComputeSlots("test", 1, retry_after_s=5)
+def test_full_slots_answer_busy_at_once_and_free_again(tmp_path):
+    """One slot: while a call holds it (a request worker waiting for a file to appear) a second is refused at
+    once with Busy (429, Retry-After); once the first returns, the slot serves again."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    slots = ComputeSlots("test", 1, ThreadPoolExecutor(2), retry_after_s=5)
     release = threading.Event()
 
     async def scenario():
         first = asyncio.ensure_future(slots.run(release.wait, 30))
         await asyncio.sleep(0.05)
         with pytest.raises(Busy) as refused:
-            await slots.run(lambda: 1)
+            await slots.run(abs, -1)
         release.set()
         assert await first is True
-        return refused.value, await slots.run(lambda: 2)
+        return refused.value, await slots.run(abs, -2)
 
     refused, after = asyncio.run(scenario())
     assert refused.status == 429 and refused.headers == {"Retry-After": "5"} and after == 2
-    slots.shutdown()
+
+
+def test_service_errors_cross_process_boundaries_whole():
+    """A DamagedArtefact or InvalidInput raised in a request worker is pickled back with its fields."""
+    import pickle
+
+    from app.services.errors import DamagedArtefact, InvalidInput
+
+    damaged = pickle.loads(pickle.dumps(DamagedArtefact("errors.fits", ValueError("bad"))))
+    assert (damaged.file, damaged.reason, damaged.status) == ("errors.fits", "ValueError: bad", 409)
+    invalid = pickle.loads(pickle.dumps(InvalidInput("sources: too many", ("body", "sources"))))
+    assert invalid.fields == [(("body", "sources"), "sources: too many")] and invalid.status == 422
 
 
 def test_concurrent_first_reads_build_once():
@@ -103,3 +118,25 @@ def test_concurrent_first_reads_build_once():
     assert calls == ["run"] and len({id(r) for r in results}) == 1
     build("other")
     assert calls == ["run", "other"]
+
+
+# Peak RSS measured by bench/study_memory.py 10000 ROWS (2026-12, 2 cores at load 6-10): rows -> GB.
+MEASURED_STUDY_PEAKS_GB = {1: 0.408, 21: 0.622, 61: 0.920}
+
+
+@pytest.mark.parametrize(("rows", "peak_gb"), MEASURED_STUDY_PEAKS_GB.items())
+def test_a_studys_memory_is_priced_from_its_truncation_count(rows, peak_gb):
+    """The estimate of the benchmark's studies lies within the model's stated bound of the measured peaks
+    (core.experiment.cost: -3 % .. +25 %); the 61-row study was under-estimated by 35 % at 16 bytes per
+    truncation-observation."""
+    import itertools
+
+    from core.experiment.config import EFFECTS, StudyConfig
+    from core.experiment.cost import estimate_cost
+
+    effects = [e for e in EFFECTS if e != "relativistic-aberration"]
+    pairs = [list(p) for p in itertools.combinations(effects, 2)][: max(rows - len(effects), 0)]
+    config = StudyConfig(sources=10_000, catalog="uniform", start="2014-01-01T00:00", end="2015-01-01T00:00",
+                         only=effects[:rows], combinations=pairs)
+    assert len(config.truncations()) == rows
+    assert 0.97 * peak_gb <= estimate_cost(config).memory_bytes / 1e9 <= 1.25 * peak_gb

@@ -1,6 +1,8 @@
 """Property-based requests from the app's /openapi.json (schemathesis, in process over ASGI): no input makes the
 service fail (5xx or an exception), and every status code answered is one the operation documents."""
 
+from collections import Counter
+
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
@@ -52,12 +54,14 @@ def test_no_server_errors(fuzz_schema, mode):
         def check(case):  # called within this iteration: `documented` is this operation's
             response = case.call(base_url=IN_PROCESS_BASE_URL, headers={"Authorization": f"Bearer {TOKEN}"})
             statuses.append(response.status_code)
-            if response.status_code >= 500 or str(response.status_code) not in documented:
+            if response.status_code >= 500 or str(response.status_code) not in documented:  # noqa: B023
                 failures.append(f"{case.method} {case.formatted_path} {case.query} -> {response.status_code}")
 
         try:
             check()
         except Unsatisfiable:  # no invalid input exists (e.g. an operation without parameters)
             assert mode is GenerationMode.NEGATIVE
+    print(f"{mode}: {len(statuses)} cases over {len(operations)} operations, statuses "
+          f"{dict(sorted(Counter(statuses).items()))}")
     assert not failures, "\n".join(failures[:20])
     assert 200 in statuses, sorted(set(statuses))  # the cases pass the host check and reach the routes

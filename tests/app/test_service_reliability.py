@@ -19,7 +19,7 @@ from tests.app.conftest import LiveServer
 pytestmark = pytest.mark.slow
 
 HEAVY_CLIENTS = 50
-LOAD_SECONDS = 12.0
+LOAD_SECONDS = 20.0
 HEALTH_BOUND_S = 1.0  # issue 27: health and a small read within 1 s under 50 heavy clients
 COLD_READERS = 20
 COLD_READ_BOUND_S = 3.0
@@ -49,7 +49,8 @@ def served(tmp_path, pipeline_run):
 
 
 def _heavy(url: str, index: int, stop: threading.Event) -> list[tuple[int, str | None]]:
-    """One heavy client: downloads, tracks or selections in a loop until stopped; (status, Retry-After) each."""
+    """One heavy client: downloads, tracks or selections in a loop until stopped, waiting Retry-After after a 429
+    (so the 50 clients come back together, in bursts); (status, Retry-After) of each answer."""
     kind = index % 3
     answers = []
     with httpx.Client(base_url=url, timeout=120.0) as client:
@@ -62,7 +63,7 @@ def _heavy(url: str, index: int, stop: threading.Event) -> list[tuple[int, str |
                 response = client.post("/api/selection", json=SELECTION)
             answers.append((response.status_code, response.headers.get("retry-after")))
             if response.status_code == 429:
-                time.sleep(0.2)
+                stop.wait(float(response.headers["retry-after"]))  # as the 429 asks
     return answers
 
 

@@ -1,5 +1,6 @@
 """/api/runs: submit, list, inspect, cancel or remove runs, and read a finished run's results."""
 
+import asyncio
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Request, Response
@@ -70,17 +71,6 @@ _FILE_RESPONSES = {200: {"content": {media_type: {"schema": {"type": "string", "
                                      for _, media_type, _ in results.DOWNLOADS.values()}}}
 
 
-def _errors(run_id: str, query: ErrorQuery, service) -> Response:
-    columns = results.selected_rows(service.folder_and_stats(run_id)[0], query)
-    if query.format == "json":
-        return Response(results.error_page(columns, query.offset, query.limit).model_dump_json(),
-                        media_type="application/json")
-    content, media_type, suffix, total = results.error_download(columns, query.format, query.offset, query.limit)
-    return Response(content, media_type=media_type,
-                    headers={"Content-Disposition": f'attachment; filename="{run_id}-errors.{suffix}"',
-                             "X-Total-Count": str(total)})
-
-
 @router.get("/{run_id}/errors", response_model=ErrorTable, responses=_FILE_RESPONSES | BUSY_RESPONSES)
 async def get_errors(run_id: RunId, query: Annotated[ErrorQuery, Query()], service: RunServiceDep,
                      slots: SlotsDep):
@@ -88,7 +78,13 @@ async def get_errors(run_id: RunId, query: Annotated[ErrorQuery, Query()], servi
     rows offset..offset+limit: JSON columns, or a CSV, FITS or VOTable download of at most max_download_rows
     rows (X-Total-Count: the rows selected). 429 while every download slot is busy."""
     results.check_download(query)
-    return await slots.download.run(_errors, run_id, query, service)
+    folder, _ = await asyncio.to_thread(service.folder_and_stats, run_id)
+    content, media_type, suffix, total = await slots.download.run(results.error_answer, folder, query)
+    if suffix is None:
+        return Response(content, media_type=media_type)
+    return Response(content, media_type=media_type,
+                    headers={"Content-Disposition": f'attachment; filename="{run_id}-errors.{suffix}"',
+                             "X-Total-Count": str(total)})
 
 
 @router.get("/{run_id}/sources/{source_id}", response_model=SourceDetail)
