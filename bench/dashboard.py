@@ -87,14 +87,16 @@ def one_pass(browser, url, shots: Path | None) -> dict:
     times["Results: difference map"] = _timed(lambda: select_option(page, ".gaiarel-results-minus select", "saturn"),
                                               titled(f"{JUPITER_RUN}: δ error [µas], minus"))
     shot("results")
-    times["Results: compare edit"] = _timed(lambda: page.locator(".gaiarel-results-compare .choices__button").first.click(),
+    times["Results: compare edit"] = _timed(
+        lambda: page.locator(".gaiarel-results-compare .choices__button").first.click(),
                                             changed(page.evaluate(plot_data_js())))
     times["Effects: first table"] = _timed(lambda: open_tab(page, "Which effects matter"),
                                            visible(".gaiarel-effects-table .slick-row"))
     shot("effects")
     times["Runs: first table"] = _timed(lambda: open_tab(page, "Runs"), visible(".gaiarel-runs-table .slick-row"))
     shot("runs")
-    times["Bodies: first form"] = _timed(lambda: open_tab(page, "Which bodies"), visible(".gaiarel-select-submit button"))
+    times["Bodies: first form"] = _timed(lambda: open_tab(page, "Which bodies"),
+                                         visible(".gaiarel-select-submit button"))
     times["Bodies: default selection"] = _timed(click(".gaiarel-select-submit button"),
                                                 visible(".gaiarel-select-summary", "The model must contain"))
     times["Bodies: default cross section"] = _timed(click(".gaiarel-cross-submit button"),

@@ -102,7 +102,8 @@ class ApiClient:
     async def selection(self, body: dict, token: str = "") -> dict:
         """POST /api/selection: the ranking of the candidates, the selected set, the greedy steps and the
         confirmation of the borderline candidates (computed in the request)."""
-        return await self._request("POST", "/selection", json=body, headers=self._auth(token), timeout=COMPUTE_TIMEOUT_S)
+        return await self._request("POST", "/selection", json=body, headers=self._auth(token),
+                                   timeout=COMPUTE_TIMEOUT_S)
 
     async def cross_section(self, body: dict, token: str = "") -> dict:
         """POST /api/cross-section: a body's 2 m / d and cap radius over the mission, the sky and catalogue

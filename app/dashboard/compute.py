@@ -125,7 +125,7 @@ def time_ticks(window: dict, half_window_days: float) -> dict:
     x, y = (np.interp(ticks, dt, axis) for axis in window["deflection"])
     extent = max(float(magnitude.max()), 1e-12)
     text, last = [], None
-    for t, px, py in zip(ticks, x, y):
+    for t, px, py in zip(ticks, x, y, strict=False):
         if last is not None and math.hypot(px - last[0], py - last[1]) < TICK_LABEL_SPACING * extent:
             text.append("")
             continue
@@ -252,10 +252,35 @@ def symlog_ticks(limit, floor=HISTOGRAM_FLOOR, max_per_side=4) -> list[tuple[flo
     return sorted(ticks)
 
 
+def e_percent_text(percent, n_sources: int, interval=None) -> str:
+    """E% written to the resolution of one source in n (at most two decimals from 1 % up): '98.80 %',
+    '0.0012 %' (n = 1e6), '0 %', 'n/a'; with the run's Wilson 95 % interval when it has one ('98.80 % [98.6, 99.0]')."""
+    if percent is None or not np.isfinite(percent):
+        return "n/a"
+    if percent == 0 and not interval:
+        return "0 %"
+    resolution = max(0, math.ceil(-math.log10(100.0 / max(int(n_sources), 1))))
+    decimals = min(2, resolution) if abs(percent) >= 1 else resolution
+    text = f"{percent:.{decimals}f} %"
+    if interval:
+        low, high = interval
+        width = max(1, decimals - 1) if abs(percent) >= 1 else decimals
+        text += f" [{low:.{width}f}, {high:.{width}f}]"
+    return text
+
+
 def e_percent_rows(stats: dict) -> dict:
-    """The E%(kappa) table: {"kappa", "E_percent", "E_percent_raw"}."""
-    return {"kappa": list(stats["kappa"]), "E_percent": list(stats["E_percent"]),
-            "E_percent_raw": list(stats.get("E_percent_raw") or [np.nan] * len(stats["kappa"]))}
+    """The E%(kappa) table as written: {"kappa", "E_percent", "E_percent_raw"} (texts, `e_percent_text`, with the
+    95 % intervals "E_percent_ci95" / "E_percent_raw_ci95" where stats.json has them)."""
+    n, kappa = stats["n_sources"], stats["kappa"]
+
+    def texts(key):
+        values = stats.get(key) or [None] * len(kappa)
+        intervals = stats.get(f"{key}_ci95") or [None] * len(kappa)
+        return [e_percent_text(value, n, interval) for value, interval in zip(values, intervals, strict=True)]
+
+    return {"kappa": [f"{k:g}" for k in kappa], "E_percent": texts("E_percent"),
+            "E_percent_raw": texts("E_percent_raw")}
 
 
 def run_model(config: dict) -> str:
@@ -263,7 +288,8 @@ def run_model(config: dict) -> str:
     return "analytic" if config.get("model") == "analytic" else "solver"
 
 
-def _missing(config: dict) -> list[str]:
+def missing_effects(config: dict) -> list[str]:
+    """A run config's missing effects as a list (older configs give one name)."""
     missing = config.get("missing") or []
     return [missing] if isinstance(missing, str) else list(missing)
 
@@ -285,7 +311,7 @@ def run_name(run: dict) -> str:
     if run.get("name"):
         return run["name"]
     config = run.get("config") or {}
-    missing = _missing(config)
+    missing = missing_effects(config)
     extra = " + extra deflector" if config.get("extra_deflectors") else ""
     parts = [(("no " + ", ".join(missing)) if missing else "full model") + extra]
     if config.get("sources"):
@@ -337,19 +363,51 @@ def runs_rows(runs: list[dict]) -> dict:
         config = run["config"]
         values = (run_name(run), run.get("kind") or run_model(config), run["status"], progress_text(run)
                   if run["status"] in ("queued", "running") else f"{100 * run['progress']:.0f} %",
-                  config.get("sources"), ", ".join(_missing(config)) or "none", run["created_at"][:19].replace("T", " "),
+                  config.get("sources"), ", ".join(missing_effects(config)) or "none",
+                  run["created_at"][:19].replace("T", " "),
                   results_link(run["id"]) if run["status"] == "done" else "", run["id"])
-        for name, value in zip(RUN_COLUMNS, values):
+        for name, value in zip(RUN_COLUMNS, values, strict=False):
             rows[name].append(value)
     return rows
 
 
+# What makes a solver run and an analytic run comparable: the same catalogue, sources, period and effects left out
+# (missing, extra deflectors, user bodies) and the same zero-point handling; their names in words.
+SETUP_FIELDS = {"catalog": "catalogue", "sources": "sources", "start": "start", "end": "end",
+                "missing": "missing effects",
+                "extra_deflectors": "extra deflectors", "bodies": "added bodies",
+                "keep_parallax_zero_point": "zero-point handling"}
+
+
+def setup_differences(a: dict, b: dict) -> list[str]:
+    """The SETUP_FIELDS (in words) in which two run configs differ."""
+    def value(config, field):
+        return sorted(missing_effects(config)) if field == "missing" else (config.get(field) or None)
+    return [words for field, words in SETUP_FIELDS.items() if value(a, field) != value(b, field)]
+
+
 def counterpart_runs(run: dict, runs: list[dict]) -> list[dict]:
-    """Done runs of the other model (solver vs analytic) with the same missing effects, newest first."""
-    model, key = run_model(run["config"]), sorted(_missing(run["config"]))
-    return [other for other in runs
-            if other["status"] == "done" and other["id"] != run["id"]
-            and run_model(other["config"]) != model and sorted(_missing(other["config"])) == key]
+    """Done runs of the other model (solver vs analytic) of the same setup (`setup_differences` empty), newest
+    first."""
+    return [other for other in _other_model_runs(run, runs) if not setup_differences(run["config"], other["config"])]
+
+
+def _other_model_runs(run: dict, runs: list[dict]) -> list[dict]:
+    model = run_model(run["config"])
+    return [other for other in runs if other["status"] == "done" and other["id"] != run["id"]
+            and run_model(other["config"]) != model]
+
+
+def nothing_to_compare_text(run: dict, runs: list[dict]) -> str:
+    """Why a run has no solver-vs-analytic comparison: no done run of the other model, or how the closest differs."""
+    other_model = "solver" if run_model(run["config"]) == "analytic" else "analytic"
+    others = _other_model_runs(run, runs)
+    if not others:
+        return f"Solver vs analytic: nothing to compare: no done {other_model} run."
+    closest = min(others, key=lambda other: len(setup_differences(run["config"], other["config"])))
+    return (f"Solver vs analytic: nothing to compare: no done {other_model} run with the same catalogue, sources, "
+            f"period and missing effects (the closest, {run_name(closest)} `{closest['id']}`, differs in "
+            f"{', '.join(setup_differences(run['config'], closest['config']))}).")
 
 
 def comparison_rows(solver: dict, analytic: dict) -> dict:
@@ -357,7 +415,7 @@ def comparison_rows(solver: dict, analytic: dict) -> dict:
 
     Positional and proper-motion maxima are separate rows (µas and µas/yr are not mixed)."""
     names, s_values, a_values = [], [], []
-    for kappa, s, a in zip(solver["kappa"], solver["E_percent"], analytic["E_percent"]):
+    for kappa, s, a in zip(solver["kappa"], solver["E_percent"], analytic["E_percent"], strict=False):
         names.append(f"E% at κ = {kappa:g}")
         s_values.append(s)
         a_values.append(a)
@@ -382,7 +440,7 @@ def study_rows(table: dict) -> dict:
     columns.update({MAX_ERROR: [], ZERO_POINT: [], "results": []})
     for row in table["rows"]:
         columns["truncation"].append(row["label"])
-        for kappa, value in zip(table["kappa"], row["E_percent"]):
+        for kappa, value in zip(table["kappa"], row["E_percent"], strict=False):
             columns[f"E% κ={kappa:g}"].append(np.nan if value is None else value)
         columns[MAX_ERROR].append(np.nan if row["max_abs_error"] is None else row["max_abs_error"])
         zero_point = row.get("parallax_zero_point_uas")

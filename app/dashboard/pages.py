@@ -16,6 +16,7 @@ import time
 import numpy as np
 import panel as pn
 import param
+from panel.io.state import set_curdoc
 
 from app.dashboard import compute, plots
 from app.dashboard.collect import ApiClient, ApiError, download_links
@@ -37,6 +38,8 @@ AUTO = "auto"
 # Sources listed for a selected pixel or box (the errors table is paged).
 SOURCE_LIST_LIMIT = 1000
 DAYS_PER_YEAR = 365.25
+# config["observer"] of a run, in words (stats.json records it from issue 22 on).
+OBSERVERS = {"lissajous-l2": "Gaia on a Lissajous orbit about L2", "sun-earth-line": "on the Sun-Earth line"}
 
 HELP = {
     "E%": "E%(κ): the percentage of sources whose error exceeds κ in at least one of the five parameters "
@@ -105,7 +108,8 @@ async def on_document(document, fn, *args):
 
     def run():
         try:
-            done.set_result(fn(*args))
+            with set_curdoc(document):  # Panel renders what fn shows (a tab opened) for this session's resources
+                done.set_result(fn(*args))
         except Exception as exc:  # handed to the awaiting coroutine
             done.set_exception(exc)
 
@@ -170,6 +174,16 @@ def _query_value(text: str, parameter: param.Parameter):
     return text
 
 
+def _accepts(parameter: param.Parameter, value) -> bool:
+    """Whether the parameter takes this value (a value of a hand-edited URL that it refuses is left out: the page
+    opens with its default there instead of failing)."""
+    try:
+        parameter._validate(value)
+    except (ValueError, TypeError):
+        return False
+    return True
+
+
 def sync_url(component: param.Parameterized, mapping: dict[str, str]) -> None:
     """Mirror parameters in the URL query ({parameter: query name}); a shared URL restores them.
 
@@ -178,6 +192,7 @@ def sync_url(component: param.Parameterized, mapping: dict[str, str]) -> None:
     args = pn.state.session_args or {}
     initial = {name: _query_value(args[query][0].decode(), component.param[name]) for name, query in mapping.items()
                if query in args}
+    initial = {name: value for name, value in initial.items() if _accepts(component.param[name], value)}
     if initial:
         component.param.update(**initial)
     if pn.state.location is not None:
@@ -201,7 +216,10 @@ class TrackPage(Session, SourceInputs):
 
     ra = param.Number(19.834, label="α [deg]", doc="right ascension at the epoch, deg (0..360)")
     dec = param.Number(34.678, label="δ [deg]", doc="declination at the epoch, deg (-90..90)")
-    parallax, pmra, pmdec, epoch, start, end = 100.0, 68.0, -57.0, 2018.0, 2018.0, 2021.0
+    # the Sun scenario; each is re-declared as a parameter (a plain value here would shadow the inherited
+    # parameter: no watcher, no URL sync)
+    parallax, pmra, pmdec = param.Number(100.0), param.Number(68.0), param.Number(-57.0)
+    epoch, start, end = param.Number(2018.0), param.Number(2018.0), param.Number(2021.0)
     step_days = param.Number(1.0, label="step [days]", doc="sampling step, days")
     bodies = param.ListSelector(default=["sun"], objects=list(DEFAULT_BODIES), label="deflecting bodies",
                                 doc="bodies whose deflection is included in n")
@@ -261,7 +279,8 @@ class EncounterPage(Session, SourceInputs):
                           "east, arcsec")
     eps_dec = param.Number(18.0, label="ε_δ [arcsec]", doc="offset of the body's centre from the source at t_c, "
                            "north, arcsec")
-    parallax, pmra, pmdec, epoch, start, end = 92.3, 34.0, -21.0, 2014.0, 2014.0, 2017.0
+    parallax, pmra, pmdec = param.Number(92.3), param.Number(34.0), param.Number(-21.0)
+    epoch, start, end = param.Number(2014.0), param.Number(2014.0), param.Number(2017.0)
     zoom_days = param.Number(4.0, bounds=(0.01, 10.0), label="window ± [days]",
                              doc="half width of the window around t_c, days (0.01..10)")
 
@@ -553,7 +572,7 @@ class ResultsPage(Session, param.Parameterized):
         self.sources.selected.on_change("indices", self._source_clicked)
         self.boxplot = plots.BoxPlot()
         self.curves = plots.ECurvesPlot()
-        self.comparison_text = pn.pane.Markdown("Select a run.")
+        self.comparison_text = pn.pane.Markdown("Select a run.", css_classes=_css("comparison-text"))
         self.comparison_table, self.comparison_source = plots.data_table(
             {"statistic": [], "solver": [], "analytic": [], "analytic / solver": []}, height=300, width=560,
             widths={"statistic": 220})
@@ -604,19 +623,22 @@ class ResultsPage(Session, param.Parameterized):
         config = stats.get("config") or {}
         entry = self.run_list.entry(self.run) or {"id": self.run, "config": config}
         self.summary.object = (
-            f"### {compute.run_name(entry)} (`{self.run}`)\n{compute.run_model(config)} run: {stats['n_sources']} sources, "
-            f"{stats.get('n_observations', '?')} observations; missing: {', '.join(config.get('missing') or []) or 'none'}"
+            f"### {compute.run_name(entry)} (`{self.run}`)\n{compute.run_model(config)} run: "
+            f"{stats['n_sources']} sources, {stats.get('n_observations', '?')} observations; "
+            f"missing: {', '.join(config.get('missing') or []) or 'none'}"
             f"{_deflectors_text(config.get('extra_deflectors') or [])}; period {config.get('start', '?')} .. "
             f"{config.get('end', '?')}\n\nlargest error over the five parameters = **{stats['max_abs_error']:.4f} "
-            f"µas or µas/yr** (raw {stats.get('max_abs_error_raw', float('nan')):.4f}); {zero_point_text(stats)}\n\n"
-            f"{solver_text(stats)}")
+            f"µas or µas/yr** (raw {stats.get('max_abs_error_raw', float('nan')):.4f})"
+            + (f" at source {stats['max_abs_error_source_id']}" if stats.get("max_abs_error_source_id") else "")
+            + f"; {zero_point_text(stats)}"
+            + (f"; observer: {OBSERVERS.get(config['observer'], config['observer'])}" if config.get("observer") else "")
+            + f"\n\n{solver_text(stats)}")
         self.links.object = "Download: " + " · ".join(
             f"[{label}]({url})" for label, url in download_links(self.run, PARAMETERS))
         rows = compute.e_percent_rows(stats)
         self.e_source.data = {"κ": rows["kappa"], "E%": rows["E_percent"], "E% raw": rows["E_percent_raw"]}
         for plot in self.histograms:
-            if plot.parameter in (stats.get("histograms") or {}):
-                plot.update(stats["histograms"][plot.parameter])
+            plot.update((stats.get("histograms") or {}).get(plot.parameter))
 
     async def _map_arrays(self, run_id: str, nside) -> dict:
         doc = await self.client.sky_map(run_id, self.parameter, nside=None if nside == AUTO else nside)
@@ -723,7 +745,8 @@ class ResultsPage(Session, param.Parameterized):
                       "parallax_mas": errors["parallax_mas"][index], "pmra_mas_yr": 0.0, "pmdec_mas_yr": 0.0,
                       "start_jyear": _epoch_of_iso(config["start"]), "end_jyear": _epoch_of_iso(config["end"])}
             source["epoch_jyear"] = source["start_jyear"]
-        self.open_track(source)
+        config = (await self.stats(self.run)).get("config") or {}
+        await self._apply(self.open_track, source, compute.missing_effects(config))
 
     @param.depends("compare", watch=True)
     async def show_boxplots(self):
@@ -731,22 +754,33 @@ class ResultsPage(Session, param.Parameterized):
         if not self.compare:
             return
         stats = await asyncio.gather(*(self.stats(run_id) for run_id in self.compare))
-        await self._apply(self.boxplot.update, dict(zip(self.compare, stats)), self.run_list.names())
+        await self._apply(self.boxplot.update, dict(zip(self.compare, stats, strict=False)), self.run_list.names())
 
     async def show_comparison(self, stats: dict):
-        run = self.run_list.entry(self.run)
-        others = compute.counterpart_runs(run, self.run_list.runs) if run else []
+        """Solver vs analytic when a done run of the other model has the same setup; else the table and curves
+        are emptied and the reason is given."""
+        run_id = self.run
+        run = self.run_list.entry(run_id) or {"id": run_id, "status": "done", "config": stats.get("config") or {}}
+        others = compute.counterpart_runs(run, self.run_list.runs)
         if not others:
-            other_model = "solver" if run and compute.run_model(run["config"]) == "analytic" else "analytic"
-            self.comparison_text.object = f"No done {other_model} run with the same missing effects to compare with."
-            return
+            return await self._apply(self._draw_comparison, run_id, None, None, None,
+                                     compute.nothing_to_compare_text(run, self.run_list.runs))
         other = await self.stats(others[0]["id"])
         solver, analytic = (stats, other) if compute.run_model(run["config"]) == "solver" else (other, stats)
-        await self._apply(self._draw_comparison, solver, analytic, others[0]["id"])
+        await self._apply(self._draw_comparison, run_id, solver, analytic, others[0]["id"], "")
 
-    def _draw_comparison(self, solver: dict, analytic: dict, other_id: str):
+    def _draw_comparison(self, run_id: str, solver: dict | None, analytic: dict | None, other_id: str | None,
+                         reason: str):
+        if run_id != self.run:  # another run was chosen meanwhile
+            return
+        if solver is None:
+            self.comparison_text.object = reason
+            self.comparison_source.data = {name: [] for name in self.comparison_source.data}
+            self.curves.update({})
+            return
         rows = compute.comparison_rows(solver, analytic)
-        self.comparison_text.object = f"Solver vs analytic: `{self.run}` and `{other_id}`"
+        self.comparison_text.object = (f"Solver vs analytic: `{self.run}` and `{other_id}` (same catalogue, sources, "
+                                       "period and missing effects)")
         self.comparison_source.data = {"statistic": rows["statistic"], "solver": rows["solver"],
                                        "analytic": rows["analytic"], "analytic / solver": rows["ratio"]}
         self.curves.update({"solver": solver, "analytic": analytic})
@@ -755,7 +789,8 @@ class ResultsPage(Session, param.Parameterized):
         controls = _controls(self, [*self.INPUTS, "lookup", "compare"], "Results", "results",
                              compare=pn.widgets.MultiChoice, lookup=pn.widgets.TextInput)
         return pn.Row(controls, pn.Column(
-            self.alert, self.summary, self.links, pn.Row(_bokeh(self.e_table), self.help, sizing_mode="stretch_width"), "#### Histograms of |error|",
+            self.alert, self.summary, self.links, pn.Row(_bokeh(self.e_table), self.help, sizing_mode="stretch_width"),
+            "#### Histograms of |error|",
             pn.GridBox(*(_bokeh(plot.figure) for plot in self.histograms), ncols=3), "#### Sky map", self.busy_note,
             pn.Row(self.map_pane),
             self.selection_text, pn.Row(_bokeh(self.sources_table, "sources-table")), "#### Across runs",
@@ -802,7 +837,7 @@ class EffectsPage(Session, param.Parameterized):
         run_ids = [row["run_id"] for study in studies for row in (study.get("table") or {}).get("rows", [])
                    if row.get("run_id")]
         stats = await asyncio.gather(*(self.client.stats(run_id) for run_id in run_ids))
-        await self._apply(self._draw, studies, dict(zip(run_ids, stats)))
+        await self._apply(self._draw, studies, dict(zip(run_ids, stats, strict=False)))
 
     def _draw(self, studies: list[dict], stats_by_run: dict[str, dict]):
         items = []
@@ -812,17 +847,20 @@ class EffectsPage(Session, param.Parameterized):
                 continue
             columns = compute.study_rows(table)
             data_table, _ = plots.data_table(columns, links=("results",), height=min(480, 30 + 26 * len(table["rows"])),
-                                             width=900, widths={"truncation": 150, "results": 50, compute.MAX_ERROR: 150,
+                                             width=900, widths={"truncation": 150, "results": 50,
+                                                                compute.MAX_ERROR: 150,
                                                      compute.ZERO_POINT: 150})
             items += [pn.pane.Markdown(f"**Study `{study['id']}`**: {table['n_sources']} sources, "
                                        f"{table['n_observations']} observations"), _bokeh(data_table, "effects-table")]
         self.tables.objects = items or [pn.pane.Markdown("No finished study.")]
         if stats_by_run:
-            names = {row["run_id"]: row["label"] for study in studies for row in (study.get("table") or {}).get("rows", [])}
+            names = {row["run_id"]: row["label"] for study in studies
+                     for row in (study.get("table") or {}).get("rows", [])}
             self.boxplot.update(stats_by_run, names)
 
     def panel(self):
-        return pn.Column(pn.pane.Markdown(EFFECTS_TEXT, width=900), self.alert, self.tables, "#### Errors across the truncations",
+        return pn.Column(pn.pane.Markdown(EFFECTS_TEXT, width=900), self.alert, self.tables,
+                         "#### Errors across the truncations",
                          pn.Row(_bokeh(self.boxplot.figure)), sizing_mode="stretch_width")
 
 
@@ -984,7 +1022,8 @@ class CrossSectionSection(ComputeSection):
 def bodies_page(selection: SelectionSection, cross_section: CrossSectionSection) -> pn.viewable.Viewable:
     """The 'Which bodies' tab: the selection, then one body's cross section."""
     return pn.Column(pn.pane.Markdown(BODIES_TEXT, width=900), selection.panel(),
-                     pn.pane.Markdown(CROSS_SECTION_TEXT, width=900), cross_section.panel(), sizing_mode="stretch_width")
+                     pn.pane.Markdown(CROSS_SECTION_TEXT, width=900), cross_section.panel(),
+                     sizing_mode="stretch_width")
 
 
 class Navigation(param.Parameterized):
@@ -1002,10 +1041,13 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
     tabs = pn.Tabs(("Track", track.panel()), ("Encounter", encounter.panel()), ("Runs", runs.panel()), dynamic=True,
                    css_classes=_css("tabs"), sizing_mode="stretch_width")
 
-    def open_track(source: dict):
+    def open_track(source: dict, missing: list[str]):
+        """The Track of a run's source: its parameters, the run's period and the run's missing bodies (the Sun
+        when none of them is a deflecting body), in one update (one redraw)."""
+        bodies = [body for body in missing if body in DEFAULT_BODIES] or ["sun"]
         track.param.update(ra=source["ra_deg"], dec=source["dec_deg"], parallax=source["parallax_mas"],
                            pmra=source["pmra_mas_yr"], pmdec=source["pmdec_mas_yr"], epoch=source["epoch_jyear"],
-                           start=source["start_jyear"], end=source["end_jyear"])
+                           start=source["start_jyear"], end=source["end_jyear"], bodies=bodies)
         navigation.tab = "track"
 
     results = ResultsPage(client, run_list, open_track=open_track)
@@ -1017,7 +1059,7 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
     navigation.param.watch(lambda event: setattr(tabs, "active", TABS.index(event.new)), "tab")
 
     sync_url(navigation, {"tab": "tab"})  # ?tab=results&run=<id>&parameter=... (the links of the tables)
-    sync_url(results, {name: name for name in ResultsPage.INPUTS})
+    sync_url(results, {name: name for name in (*ResultsPage.INPUTS, "compare", "lookup")})
     sync_url(track, {name: f"track_{name}" for name in TrackPage.INPUTS})
     sync_url(encounter, {name: f"encounter_{name}" for name in (*EncounterPage.INPUTS, "zoom_days")})
     selection.sync_url()  # select_<field>, cross_<field>; select_shown=true computes on open

@@ -18,6 +18,7 @@ from bokeh.models import (
     BoxSelectTool,
     ColorBar,
     ColumnDataSource,
+    CustomJS,
     CustomJSHover,
     DataTable,
     FactorRange,
@@ -228,7 +229,12 @@ class HistogramPlot:
             ("|error|", "@left{%.3g} .. @right{%.3g}"), ("negative", "@negative"), ("all", "@total")],
             formatters={"@left": PRINTF, "@right": PRINTF}))
 
-    def update(self, histogram: dict):
+    def update(self, histogram: dict | None):
+        """Draw a stats.json histogram; None (a run without one) empties the plot."""
+        if histogram is None:
+            self.source.data = {name: [] for name in self.source.data}
+            self.figure.xaxis.axis_label = f"|{compute.parameter_label(self.parameter)}|; no histogram in this run"
+            return
         folded = compute.folded_histogram(histogram)
         occupied = np.flatnonzero(folded["positive"] + folded["negative"] > 0)
         keep = slice(occupied[0], occupied[-1] + 1) if occupied.size else slice(0, 0)
@@ -266,8 +272,9 @@ class SkyMapPlot:
         half_w, half_h = skyraster.HALF_WIDTH, skyraster.HALF_HEIGHT
         x_span = 2 * half_w + 0.7
         y_half = 0.5 * x_span * MAP_FRAME[1] / MAP_FRAME[0]
-        self.figure = figure(frame_width=MAP_FRAME[0], frame_height=MAP_FRAME[1], x_range=Range1d(-half_w - 0.6, half_w + 0.1),
-                             y_range=Range1d(-y_half, y_half), tools="pan,wheel_zoom,reset,save", toolbar_location="above",
+        self.figure = figure(frame_width=MAP_FRAME[0], frame_height=MAP_FRAME[1],
+                             x_range=Range1d(-half_w - 0.6, half_w + 0.1), y_range=Range1d(-y_half, y_half),
+                             tools="pan,wheel_zoom,reset,save", toolbar_location="above",
                              title="sky map")
         self.figure.toolbar.logo = None
         self.figure.axis.visible = False
@@ -280,7 +287,8 @@ class SkyMapPlot:
                                        color_mapper=self.mapper, name="pixels")
         outside = np.linspace(0, 2 * np.pi, 361)
         self.figure.multi_polygons(  # white outside the ellipse, above the image's corners
-            xs=[[[[-4, 4, 4, -4], list(half_w * np.cos(outside))]]], ys=[[[[-2, -2, 2, 2], list(half_h * np.sin(outside))]]],
+            xs=[[[[-4, 4, 4, -4], list(half_w * np.cos(outside))]]],
+            ys=[[[[-2, -2, 2, 2], list(half_h * np.sin(outside))]]],
             fill_color="white", line_color=None)
         self.graticule = ColumnDataSource(skyraster.graticule_lines())
         self.figure.multi_line("xs", "ys", source=self.graticule, color="#222222", line_alpha=0.45, line_width=0.8)
@@ -365,7 +373,8 @@ class BoxPlot:
         self.source = ColumnDataSource({key: [] for key in ("factor", "q1", "median", "q3", "min", "max", "q1_value",
                                                             "median_value", "q3_value", "min_value", "max_value")})
         self.figure.segment("min", "factor", "max", "factor", source=self.source, color="black")
-        boxes = self.figure.hbar("factor", 0.6, "q1", "q3", source=self.source, fill_color="#9ecae1", line_color="black")
+        boxes = self.figure.hbar("factor", 0.6, "q1", "q3", source=self.source, fill_color="#9ecae1",
+                                 line_color="black")
         self.figure.scatter("median", "factor", source=self.source, marker="dash", angle=np.pi / 2, size=12,
                             color="#d62728", line_width=2)
         self.figure.yaxis.major_label_text_font_size = "9px"
@@ -379,7 +388,8 @@ class BoxPlot:
         rows = compute.boxplot_rows(stats_by_run, names)
         transformed = {key: compute.symlog(rows[key]) for key in ("q1", "median", "q3", "min", "max")}
         self.figure.y_range.factors = rows["factor"][::-1]  # the first parameter and run at the top
-        self.source.data = {"factor": rows["factor"], **transformed, **{f"{key}_value": rows[key] for key in transformed}}
+        self.source.data = {"factor": rows["factor"], **transformed,
+                            **{f"{key}_value": rows[key] for key in transformed}}
         limit = float(np.max(np.abs([rows["min"], rows["max"]]))) if rows["factor"] else 1.0
         ticks = compute.symlog_ticks(limit)
         self.figure.xaxis.ticker = FixedTicker(ticks=[position for position, _ in ticks])
@@ -401,8 +411,10 @@ class ECurvesPlot:
     def update(self, stats_by_label: dict[str, dict]):
         labels = list(stats_by_label)
         self.source.data = {"xs": [s["kappa"] for s in stats_by_label.values()],
-                            "ys": [[np.nan if e is None else e for e in s["E_percent"]] for s in stats_by_label.values()],
-                            "label": labels, "colour": [BODY_PALETTE[i % len(BODY_PALETTE)] for i in range(len(labels))]}
+                            "ys": [[np.nan if e is None else e for e in s["E_percent"]]
+                                   for s in stats_by_label.values()],
+                            "label": labels,
+                            "colour": [BODY_PALETTE[i % len(BODY_PALETTE)] for i in range(len(labels))]}
 
 
 LINK_TEMPLATE = '<% if (value) { %><a href="<%= value %>" target="_self">open</a><% } %>'
@@ -427,8 +439,20 @@ def data_table(columns: dict, widths: dict | None = None, links=(), number_forma
             formatter = None
         spec = {"field": name, "title": titles.get(name, name), "width": widths.get(name, 90)}
         table_columns.append(TableColumn(**spec, formatter=formatter) if formatter else TableColumn(**spec))
-    return DataTable(source=source, columns=table_columns, width=width, height=height, index_position=None,
-                     reorderable=False, **kwargs), source
+    return _table(source, table_columns, width=width, height=height, **kwargs), source
+
+
+# BokehJS redraws a DataTable's rows only when its CDSView changes, and the view changes only when the number of
+# rows does (its indices are compared by value): new data of the same length (another run's six E% values, a run
+# going from running to done) would leave the old cells on screen. This emits the view's change on every new data.
+_REDRAW_ROWS_JS = "view.change.emit()"
+
+
+def _table(source: ColumnDataSource, columns: list[TableColumn], **kwargs) -> DataTable:
+    """A DataTable of `source` whose rendered rows follow every change of the source's data."""
+    table = DataTable(source=source, columns=columns, index_position=None, reorderable=False, **kwargs)
+    source.js_on_change("data", CustomJS(args={"view": table.view}, code=_REDRAW_ROWS_JS))
+    return table
 
 
 SOURCE_COLUMNS = ("source_id", "ra_deg", "dec_deg", *PARAMETERS)
@@ -442,8 +466,7 @@ def source_table() -> tuple[DataTable, ColumnDataSource]:
     columns = [TableColumn(field=name, title=titles[name], width=95 if name in PARAMETERS else 80,
                            formatter=NumberFormatter(format="0.0000")) for name in SOURCE_COLUMNS[1:]]
     columns.insert(0, TableColumn(field="source_id", title="source_id", width=90))
-    return DataTable(source=source, columns=columns, width=760, height=220, index_position=None,
-                     reorderable=False), source
+    return _table(source, columns, width=760, height=220), source
 
 
 # Which bodies: the selected set in the ranking table, the greedy steps, the cross section over time.
@@ -486,7 +509,8 @@ class SelectionStepsPlot:
     def __init__(self):
         self.figure = _figure("E% of the bodies left out after each greedy step",
                               "body put into the model (greedy order)", "E%(E) of the bodies left out [%]",
-                              (420, 240), x_range=FactorRange(factors=[compute.NO_BODY_IN_THE_MODEL]), y_axis_type="log",
+                              (420, 240), x_range=FactorRange(factors=[compute.NO_BODY_IN_THE_MODEL]),
+                              y_axis_type="log",
                               y_range=Range1d(0.01, 200))
         self.source = ColumnDataSource({"step": [], "E_percent_left": [], "top": [], "colour": [], "label": []})
         self.bars = self.figure.vbar(x="step", top="top", bottom=0.01, width=0.7, source=self.source,
@@ -542,7 +566,8 @@ class CrossSectionPlots:
     def update(self, doc: dict):
         series = doc["series"]
         t = compute.jd_to_unix_ms(series["t_jd"])
-        self.source.data = {"t": t, "two_m_over_d_uas": series["two_m_over_d_uas"], "cap_radius_deg": series["cap_radius_deg"]}
+        self.source.data = {"t": t, "two_m_over_d_uas": series["two_m_over_d_uas"],
+                            "cap_radius_deg": series["cap_radius_deg"]}
         self.deflection.x_range.update(start=float(t[0]), end=float(t[-1]))
         for fig, column in ((self.deflection, "two_m_over_d_uas"), (self.cap, "cap_radius_deg")):
             fig.y_range.update(**compute.padded_range(series[column]))

@@ -76,7 +76,8 @@ def test_choices_follow_the_models_literal_without_a_dashboard_change():
         body: Literal["jupiter", "ceres"] | None = "jupiter"
 
     missing, body = forms.field_widget(Widened, "missing", "t"), forms.field_widget(Widened, "body", "t")
-    assert missing.options == ["jupiter", "ceres", "alpha-cen"] and missing.value == ["ceres"] and missing.max_items == 1
+    assert missing.options == ["jupiter", "ceres", "alpha-cen"] and missing.value == ["ceres"]
+    assert missing.max_items == 1
     assert body.options == ["jupiter", "ceres"] and body.value == "jupiter"
     form = RunForm(None)
     for kind, model in RunForm.KINDS.items():
@@ -133,10 +134,11 @@ def test_the_greedy_steps_are_drawn_against_the_limit(selection):
 
 
 def test_an_api_problem_is_shown_naming_the_field(api):
-    section = _filled(SelectionSection(api), {**SMALL_SELECTION, "sources": 30_000})  # over the API's limit
+    # beyond what the API computes inside a request (its time budget)
+    section = _filled(SelectionSection(api), {**SMALL_SELECTION, "sources": 1_000_000})
     _run(section.submit())
     assert section.alert.visible and "Not computed** (422)" in section.alert.object
-    assert "sources: at most 20000" in section.alert.object
+    assert "sources: " in section.alert.object  # the field that drives the cost
     assert not section.shown and not section.button.disabled
 
 
@@ -171,5 +173,6 @@ def test_the_cross_section_is_drawn_against_the_date(api):
 def test_dates_and_query_values():
     assert compute.jd_to_unix_ms(2440587.5) == 0.0 and compute.iso_date(2451545.0) == "2000-01-01"
     assert _query_value("['jupiter', 'ceres']", param.List()) == ["jupiter", "ceres"]  # as Panel rewrites lists
-    assert _query_value('["jupiter"]', param.List()) == ["jupiter"] and _query_value("nominal", param.Selector()) == "nominal"
+    assert _query_value('["jupiter"]', param.List()) == ["jupiter"]
+    assert _query_value("nominal", param.Selector()) == "nominal"
     assert _query_value("123", param.String()) == "123"

@@ -93,7 +93,7 @@ def test_time_ticks_lie_on_the_curve_and_name_t_c(jupiter_encounter):
     window = compute.encounter_window(jupiter_encounter, 4.0)
     ticks = compute.time_ticks(window, 4.0)
     assert "t_c" in ticks["text"] and 3 <= len(ticks["dt"]) <= 20
-    for t, x, y in zip(ticks["dt"], ticks["x"], ticks["y"]):
+    for t, x, y in zip(ticks["dt"], ticks["x"], ticks["y"], strict=False):
         nearest = int(np.argmin(np.abs(window["dt_days"] - t)))
         assert abs(window["dt_days"][nearest] - t) < 2e-3  # the fine 1e-3 d sampling around t_c
         assert np.hypot(x - window["deflection"][0][nearest], y - window["deflection"][1][nearest]) < 0.05
@@ -195,7 +195,7 @@ def test_graticule_and_labels_for_both_frames():
     lines = skyraster.graticule_lines()
     assert len(lines["xs"]) == 5 + 11 + 1  # parallels, meridians, outline
     assert all(np.all(np.asarray(x)[np.isfinite(x)] ** 2 / 8 + np.asarray(y)[np.isfinite(y)] ** 2 / 2 <= 1 + 1e-9)
-               for x, y in zip(lines["xs"], lines["ys"]))
+               for x, y in zip(lines["xs"], lines["ys"], strict=False))
     labels = skyraster.graticule_labels("equatorial")
     assert "α 0°" in labels["text"] and "δ +60°" in labels["text"] and "180°" not in labels["text"]
     assert "β -30°" in skyraster.graticule_labels("ecliptic")["text"]
@@ -367,7 +367,8 @@ def test_comparison_rows_keep_units_apart():
     rows = compute.comparison_rows(solver, analytic)
     assert rows["statistic"][0] == "E% at κ = 0.1" and len(rows["statistic"]) == 6 + 10
     i = rows["statistic"].index("δ error std [µas]")
-    assert rows["ratio"][i] == pytest.approx(analytic["parameters"]["dec_uas"]["std"] / solver["parameters"]["dec_uas"]["std"])
+    std = {name: stats["parameters"]["dec_uas"]["std"] for name, stats in (("a", analytic), ("s", solver))}
+    assert rows["ratio"][i] == pytest.approx(std["a"] / std["s"])
     assert "µα* error max |·| [µas/yr]" in rows["statistic"]
 
 
@@ -468,7 +469,8 @@ def test_solver_line_warns_when_the_solve_stopped_at_its_cap():
             "convergence_criterion": "max |frame-free change|"}
     capped = {**done, "converged": False, "criterion_value_uas": 3e-3, "iterations": 200}
     assert solver_text(done).startswith("solver converged in 39 iterations") and "µas" in solver_text(done)
-    assert solver_text(capped).startswith("**WARNING: the solver did NOT converge") and "200 iterations" in solver_text(capped)
+    assert solver_text(capped).startswith("**WARNING: the solver did NOT converge")
+    assert "200 iterations" in solver_text(capped)
     assert solver_text({"E_percent": []}) == ""  # analytic runs have no solver record
 
 

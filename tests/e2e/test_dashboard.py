@@ -107,7 +107,8 @@ def test_every_page_renders_without_sideways_scrolling_at_1280x720(page, server)
     assert no_horizontal_scroll(page)
     page.screenshot(path=SCREENSHOTS / "dashboard-track.png", full_page=True)
     for tab, ready in (("Encounter", ".gaiarel-encounter-plot canvas"), ("Runs", ".gaiarel-runs-table .slick-row"),
-                       ("Results", ".gaiarel-sky-map canvas"), ("Which effects matter", ".gaiarel-effects-table .slick-row"),
+                       ("Results", ".gaiarel-sky-map canvas"),
+                       ("Which effects matter", ".gaiarel-effects-table .slick-row"),
                        ("Which bodies", ".gaiarel-select-submit button")):
         open_tab(page, tab)
         page.locator(ready).first.wait_for(state="visible", timeout=REDRAW_TIMEOUT_MS)
@@ -221,7 +222,8 @@ def test_results_compare_solver_and_analytic_and_offer_downloads(page, server):
     page.get_by_text("Solver vs analytic:").filter(has_text=ANALYTIC_RUN).wait_for(timeout=LOAD_TIMEOUT_MS)
     links = page.locator(".gaiarel-downloads a")
     hrefs = [links.nth(i).get_attribute("href") for i in range(links.count())]
-    assert f"/api/runs/{JUPITER_RUN}/errors?format=csv" in hrefs and f"/api/runs/{JUPITER_RUN}/errors?format=fits" in hrefs
+    assert f"/api/runs/{JUPITER_RUN}/errors?format=csv" in hrefs
+    assert f"/api/runs/{JUPITER_RUN}/errors?format=fits" in hrefs
     before = page.evaluate(plot_data_js())
     page.locator(".gaiarel-results-parameter select").select_option("dec_uas")
     wait_title(page, f"{JUPITER_RUN}: δ error")
@@ -263,7 +265,8 @@ def test_a_run_launched_from_the_form_finishes_and_maps(page, server):
 def wait_selection(page):
     """The selected set, the ranking table (Jupiter in the model, Ceres left out) and the greedy steps of the
     small selection, once drawn."""
-    page.locator(".gaiarel-select-summary", has_text="The model must contain: jupiter").wait_for(timeout=LOAD_TIMEOUT_MS)
+    summary = page.locator(".gaiarel-select-summary", has_text="The model must contain: jupiter")
+    summary.wait_for(timeout=LOAD_TIMEOUT_MS)
     ranking = page.locator(".gaiarel-select-ranking .slick-row")
     ranking.nth(1).wait_for(timeout=REDRAW_TIMEOUT_MS)
     assert ranking.count() == 2
@@ -277,18 +280,19 @@ def wait_selection(page):
 def test_a_selection_shows_the_ranking_and_the_greedy_steps_and_its_url_restores_it(page, server, browser):
     open_dashboard(page, server.url, SMALL_SELECTION, ready=".gaiarel-select-submit button")
     sources = page.locator(".gaiarel-select-sources input")
-    sources.fill("30000")  # above the API's limit: its 422 names the field
+    sources.fill("1000000")  # beyond what the API computes inside a request: its 422 names the field
     sources.press("Enter")
     page.locator(".gaiarel-select-submit button").click()
     refused = page.locator(".gaiarel-select-error", has_text="Not computed (422)")
     refused.wait_for(timeout=LOAD_TIMEOUT_MS)
-    assert "sources: at most 20000" in " ".join(refused.locator("p").all_inner_texts())
+    assert "sources: " in " ".join(refused.locator("p").all_inner_texts())  # the API's limit, at its field
     sources.fill("1000")
     sources.press("Enter")
     page.locator(".gaiarel-select-submit button").click()
     wait_selection(page)
     refused.wait_for(state="hidden", timeout=REDRAW_TIMEOUT_MS)
-    page.locator(".gaiarel-select-confirmation-text", has_text="No borderline candidate").wait_for(timeout=REDRAW_TIMEOUT_MS)
+    confirmation = page.locator(".gaiarel-select-confirmation-text", has_text="No borderline candidate")
+    confirmation.wait_for(timeout=REDRAW_TIMEOUT_MS)
     page.screenshot(path=SCREENSHOTS / "dashboard-bodies-selection.png", full_page=True)
     page.wait_for_function("() => window.location.search.includes('select_shown=true')", timeout=REDRAW_TIMEOUT_MS)
     other = browser.new_context(viewport={"width": 1280, "height": 720}).new_page()
@@ -315,11 +319,14 @@ def test_a_cross_section_plots_the_body_over_the_mission(page, server):
     level = page.locator(".gaiarel-cross-level-uas input")
     level.fill("100")
     level.press("Enter")
+    sources = page.locator(".gaiarel-cross-sources input")
+    sources.fill("2000")  # within the API's budget for a computation inside the request
+    sources.press("Enter")
     page.locator(".gaiarel-cross-submit button").click()
-    summary = page.locator(".gaiarel-cross-summary", has_text="saturn: deflection ≥ 100 µas at least once over 2014-01-01 .. "
-                           "2019-01-01")
+    summary = page.locator(".gaiarel-cross-summary",
+                           has_text="saturn: deflection ≥ 100 µas at least once over 2014-01-01 .. 2019-01-01")
     summary.wait_for(timeout=LOAD_TIMEOUT_MS)
-    assert "of 20000 gaia-bright sources" in " ".join(summary.locator("li").all_inner_texts())
+    assert "of 2000 gaia-bright sources" in " ".join(summary.locator("li").all_inner_texts())
     wait_title(page, "saturn: cap radius ψ_L where the deflection ≥ 100 µas")
     columns = page.evaluate(CROSS_SECTION_JS)
     assert len(columns["t"]) > 100 and 0.1 < min(columns["psi"]) < max(columns["psi"]) < 0.2  # docs/selection.md

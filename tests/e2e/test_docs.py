@@ -12,7 +12,8 @@ def test_swagger_ui_renders_every_operation_offline(page, server):
     page.goto(f"{server.url}/docs")
     page.wait_for_selector(".opblock", timeout=LOAD_MS)
     paths = {op.inner_text() for op in page.query_selector_all(".opblock-summary-path")}
-    assert {"/api/runs", "/api/runs/{run_id}/errors", "/api/analytic", "/api/runs/{run_id}/sources/{source_id}"} <= paths
+    assert {"/api/runs", "/api/runs/{run_id}/errors", "/api/analytic",
+            "/api/runs/{run_id}/sources/{source_id}"} <= paths
     assert "gaiarel" in page.inner_text(".info .title")
 
 
