@@ -18,8 +18,9 @@ from core.physics.ephemeris import default_ephemeris
 from core.survey.synthesis import ModelSet
 
 # 1500 sources, 1000 of them primaries (the rest solved as secondaries), one year, Jupiter missing.
+# a Dask cluster fits no global parameters (stats.json says so): compared with an in-process run without them
 SMALL = dict(sources=1500, primary_sources=1000, missing=["jupiter"], catalog="uniform", end="2015-01-01T00:00",
-             seed=5)
+             seed=5, global_parameters=[])
 TOLERANCE_UAS = 1e-6
 LOG_ENTRIES = 100_000  # the workers' transfer logs keep every transfer of these runs
 
