@@ -13,7 +13,7 @@ from pydantic import BaseModel, Field
 
 from app.dashboard import compute, forms, plots
 from app.dashboard.collect import ApiClient
-from app.dashboard.pages import CrossSectionSection, RunForm, SelectionSection, _query_value
+from app.dashboard.pages import CrossSectionSection, RunForm, SelectionSection, _accepts, _query_value
 from core.experiment.cross_section import CrossSectionConfig, run_cross_section
 from core.experiment.scenarios import PRESET_NAMES
 from core.experiment.selection import CANDIDATE_NAMES, SelectionConfig, run_selection
@@ -173,6 +173,8 @@ def test_the_cross_section_is_drawn_against_the_date(api):
 def test_dates_and_query_values():
     assert compute.jd_to_unix_ms(2440587.5) == 0.0 and compute.iso_date(2451545.0) == "2000-01-01"
     assert _query_value("['jupiter', 'ceres']", param.List()) == ["jupiter", "ceres"]  # as Panel rewrites lists
+    assert not _accepts(param.Number(), "abc") and not _accepts(param.Selector(objects=["a"]), "b")
+    assert _accepts(param.Number(), 2.0)  # a refused value of a hand-edited URL is left out, not applied
     assert _query_value('["jupiter"]', param.List()) == ["jupiter"]
     assert _query_value("nominal", param.Selector()) == "nominal"
     assert _query_value("123", param.String()) == "123"

@@ -384,6 +384,35 @@ def test_solver_vs_analytic_pairs_runs_by_missing_effects():
     assert compute.counterpart_runs(runs[3], runs) == []
 
 
+def test_solver_vs_analytic_only_for_the_same_setup_else_says_why():
+    setup = {"catalog": "uniform", "sources": 1000, "start": "2014-01-01T00:00", "end": "2019-01-01T00:00",
+             "missing": ["jupiter"]}
+    solver = {"id": "s", "status": "done", "config": setup}
+    same = {"id": "a", "status": "done", "config": {**setup, "model": "analytic", "missing": "jupiter"}}
+    other_n = {"id": "b", "status": "done", "config": {**setup, "model": "analytic", "sources": 2000}}
+    assert compute.counterpart_runs(solver, [solver, same, other_n]) == [same]
+    assert compute.counterpart_runs(solver, [solver, other_n]) == []
+    assert compute.setup_differences(setup, other_n["config"]) == ["sources"]
+    why = compute.nothing_to_compare_text(solver, [solver, other_n])
+    assert "nothing to compare" in why and "`b`" in why and "differs in sources" in why
+    assert compute.nothing_to_compare_text(solver, [solver]).endswith("no done analytic run.")
+
+
+def test_e_percent_is_written_to_its_resolution_with_its_interval_where_the_run_has_one():
+    assert compute.e_percent_text(98.7971, 10**6) == "98.80 %"
+    assert compute.e_percent_text(0.0012, 10**6) == "0.0012 %"  # 12 sources of 1e6
+    assert compute.e_percent_text(55.0481, 1000) == "55.0 %" and compute.e_percent_text(0.1, 1000) == "0.1 %"
+    assert compute.e_percent_text(0.0, 10**6) == "0 %" and compute.e_percent_text(None, 10) == "n/a"
+    assert compute.e_percent_text(98.8, 10**6, [98.6, 99.0]) == "98.80 % [98.6, 99.0]"
+    stats = {"n_sources": 10**6, "kappa": [0.1, 1.0], "E_percent": [98.8, 0.0012], "E_percent_raw": [99.0, 0.0013]}
+    rows = compute.e_percent_rows(stats)
+    assert rows == {"kappa": ["0.1", "1"], "E_percent": ["98.80 %", "0.0012 %"],
+                    "E_percent_raw": ["99.00 %", "0.0013 %"]}
+    stats["E_percent_ci95"] = [[98.6, 99.0], [0.0008, 0.0017]]  # issue 22: shown where present, never invented
+    assert compute.e_percent_rows(stats)["E_percent"] == ["98.80 % [98.6, 99.0]", "0.0012 % [0.0008, 0.0017]"]
+    assert compute.e_percent_rows(stats)["E_percent_raw"] == ["99.00 %", "0.0013 %"]
+
+
 def test_download_links_are_the_rest_endpoints():
     links = dict(download_links("jupiter", PARAMETERS))
     assert links["stats.json"] == "/api/runs/jupiter/stats"
