@@ -10,7 +10,9 @@ What a slot runs is a module-level function of picklable arguments; its answer c
 import asyncio
 import multiprocessing
 import threading
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 
 from fastapi.responses import Response
 from pydantic import BaseModel
@@ -46,15 +48,25 @@ class ComputeSlots:
         self.name, self.slots, self.pool, self.retry_after_s = name, slots, pool, retry_after_s
         self._free = threading.BoundedSemaphore(slots)
 
-    async def run(self, function, *args):
-        """function(*args) in a request worker process; Busy (429, Retry-After) when every slot is taken."""
+    @contextmanager
+    def admitted(self) -> Iterator[None]:
+        """Hold one slot for the block; Busy (429, Retry-After) at once when every slot is taken."""
         if not self._free.acquire(blocking=False):
             raise Busy(f"all {self.slots} {self.name} slots are busy; retry in {self.retry_after_s} s (or submit a "
                        "job)", self.retry_after_s)
         try:
-            return await asyncio.wrap_future(self.pool.submit(function, *args))
+            yield
         finally:
             self._free.release()
+
+    async def submit(self, function, *args):
+        """function(*args) in a request worker process, within a block that holds a slot (`admitted`)."""
+        return await asyncio.wrap_future(self.pool.submit(function, *args))
+
+    async def run(self, function, *args):
+        """function(*args) in a request worker process; Busy (429, Retry-After) when every slot is taken."""
+        with self.admitted():
+            return await self.submit(function, *args)
 
     async def json(self, model: type[BaseModel], function, *args) -> Response:
         """function(*args) validated by `model` and encoded as JSON in a request worker, as the response."""

@@ -78,8 +78,9 @@ async def get_errors(run_id: RunId, query: Annotated[ErrorQuery, Query()], servi
     rows offset..offset+limit: JSON columns, or a CSV, FITS or VOTable download of at most max_download_rows
     rows (X-Total-Count: the rows selected). 429 while every download slot is busy."""
     results.check_download(query)
-    folder, _ = await asyncio.to_thread(service.folder_and_stats, run_id)
-    content, media_type, suffix, total = await slots.download.run(results.error_answer, folder, query)
+    with slots.download.admitted():  # a busy server refuses before it reads anything
+        folder, _ = await asyncio.to_thread(service.folder_and_stats, run_id)
+        content, media_type, suffix, total = await slots.download.submit(results.error_answer, folder, query)
     if suffix is None:
         return Response(content, media_type=media_type)
     return Response(content, media_type=media_type,
