@@ -316,7 +316,7 @@ class RunConfig(ScanningLawConstants, ObservingPeriod):
     knot_seconds: float | None = Field(
         None, ge=KNOT_SECONDS_RANGE[0], le=KNOT_SECONDS_RANGE[1], strict=True,
         description=f"attitude knot interval, {KNOT_SECONDS_RANGE[0]:g}..{KNOT_SECONDS_RANGE[1]:g} s; null = "
-        "automatic (~100 observations per interval)")
+        "automatic (~100 observations per interval, at least 3600 s)")
     sigma_ac_over_al: float = Field(
         5.0, ge=SIGMA_AC_OVER_AL_RANGE[0], le=SIGMA_AC_OVER_AL_RANGE[1], strict=True,
         description="sigma_AC / sigma_AL: the AC observations weigh (sigma_AL / sigma_AC)^2")

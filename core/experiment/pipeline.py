@@ -165,9 +165,18 @@ def linear_system(setup: Setup, obs: Observations, splines: AttitudeSplines, fit
                         len(obs.index), splines.n_intervals, fit_attitude=fit_attitude, source_prior=source_prior)
 
 
+# The automatic knot interval is never shorter than this (s): below it the attitude absorbs the Sun-fixed
+# pattern of a missing Sun or Earth and the parallax zero-point (correlation with the attitude 0.49 at 1800 s,
+# 0.99 at 877 s), so zero-points and E% move with the knots; from 3600 s on the fitted zero-points are stable
+# (docs/solver.md, section Convergence study). A configured knot_seconds is used as given.
+MIN_AUTOMATIC_KNOT_SECONDS = 3600.0
+
+
 def attitude_splines(setup: Setup, n_transits):
-    """The attitude spline basis: the configured knot interval, or the automatic one for n_transits."""
-    knot = setup.config.knot_seconds or automatic_knot_seconds(n_transits, setup.duration_s)
+    """The attitude spline basis: the configured knot interval, or the automatic one for n_transits (~100
+    observations per interval, at least MIN_AUTOMATIC_KNOT_SECONDS)."""
+    knot = setup.config.knot_seconds or max(automatic_knot_seconds(n_transits, setup.duration_s),
+                                            MIN_AUTOMATIC_KNOT_SECONDS)
     return AttitudeSplines(setup.start_jd, setup.end_jd, knot)
 
 

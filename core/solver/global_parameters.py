@@ -17,17 +17,20 @@ multiple correlation of the parameter with the attitude (given the sources): 0 w
 its signal, 1 when the attitude could absorb it all.
 
 A parameter is "determined" when the data separate it from the other unknowns: G_gg > 0 and S_gg / G_gg (the
-fraction of its information not shared with sources and attitude) at least DETERMINED_MIN_RATIO, well above the
-solver's relative precision. Otherwise no number is reported and it is left out of the fit (y_g = 0).
+fraction of its information not shared with sources and attitude) at least DETERMINED_MIN_RATIO. Otherwise no
+number is reported and it is left out of the fit (y_g = 0).
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-# Smallest S_gg / G_gg of a determined global parameter (the solver's relative precision is ~1e-4: tolerance
-# 1e-4 uas on unknowns of order 1 uas per unit column).
-DETERMINED_MIN_RATIO = 1e-3
+# Smallest S_gg / G_gg of a determined global parameter: at least 5 % of its information its own, i.e. at most
+# 95 % of its signal absorbable by the other unknowns. Chosen from the convergence study (docs/solver.md): with
+# 877 s knots the zero-point's ratio is 0.012 (correlation with the attitude 0.994) and its value moves with the
+# knot interval (-1890 uas for a missing Sun against -4670 uas at 1800 s, 0.73); far above the solver's relative
+# precision (~1e-4).
+DETERMINED_MIN_RATIO = 0.05
 
 
 @dataclass
