@@ -349,8 +349,9 @@ def refit_linear(setup: Setup, signs, progress=no_progress, clock=None, cluster=
         solvable[setup.secondary] = ok
         n_observations, n_occulted = n_observations + m, n_occulted + occ
         clock.lap("secondaries")
-    if blocks is None and global_fit.fits_globals(setup.config):
-        reason = "not fitted: no primary sources" if not len(setup.primary) else "not fitted on a Dask cluster"
+    if blocks is None and setup.config.global_parameters:
+        reason = ("not fitted: the attitude is fixed (each source solved alone)" if setup.config.fix_attitude
+                  else "not fitted: no primary sources" if not len(setup.primary) else "not fitted on a Dask cluster")
         blocks = [global_fit.not_fitted(setup.config, reason)] * len(signs)
     return Refits(errors, solvable, n_obs, solutions, n_observations, n_occulted, knot_seconds, blocks)
 
