@@ -8,7 +8,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from app import __version__
 from app.api.docs import install_offline_docs
-from app.api.middleware import BodySizeLimit, HostAndOriginCheck
+from app.api.middleware import BodySizeLimit, BusyGate, HostAndOriginCheck
 from app.api.problems import install_problem_handlers
 from app.api.routes import api_router, selection
 from app.dashboard.collect import IN_PROCESS_HOST
@@ -43,6 +43,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store.recover_interrupted(requeue=settings.requeue_interrupted, reason=RESTART_REASON)
             service.sync_precomputed()
             manager.start()
+            slots.warm()
             try:
                 yield
             finally:
@@ -71,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["Authorization", "Content-Type"],
         )
+    app.add_middleware(BusyGate, slots=slots)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(HostAndOriginCheck, trusted_hosts=settings.trusted_hosts,
                        allowed_origins=settings.cors_origins, in_process_host=IN_PROCESS_HOST)

@@ -1,5 +1,6 @@
-"""ASGI middleware: request bodies above a size limit (413 problem), untrusted Host headers (400 problem) and
-websockets opened from a foreign Origin (closed)."""
+"""ASGI middleware: request bodies above a size limit (413 problem), untrusted Host headers (400 problem),
+websockets opened from a foreign Origin (closed), and heavy requests while their slots are full (429 problem,
+before anything is parsed)."""
 
 import json
 import re
@@ -10,13 +11,14 @@ from starlette.exceptions import HTTPException
 from app.api.problems import PROBLEM_MEDIA_TYPE
 
 
-async def send_problem(scope, send, status: int, detail: str) -> None:
+async def send_problem(scope, send, status: int, detail: str, extra_headers: tuple = ()) -> None:
     """Answer with an RFC 9457 problem before the app sees the request."""
     body = json.dumps({
         "type": "about:blank", "title": HTTPStatus(status).phrase, "status": status, "detail": detail,
         "instance": scope["path"],
     }).encode()
-    headers = [(b"content-type", PROBLEM_MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode())]
+    headers = [(b"content-type", PROBLEM_MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode()),
+               *extra_headers]
     await send({"type": "http.response.start", "status": status, "headers": headers})
     await send({"type": "http.response.body", "body": body})
 
@@ -149,3 +151,32 @@ class HostAndOriginCheck:
             return False
         default = DEFAULT_PORTS[page_scheme]
         return parsed[0] == host[0] and (parsed[1] or default) == (host[1] or default)
+
+
+# The heavy requests, by (method, path pattern), and the kind of slot each takes (app.services.compute).
+HEAVY_ROUTES = (
+    ("POST", re.compile(r"/api/(selection|cross-section|star-lensing)"), "compute"),
+    ("GET", re.compile(r"/api/(track|encounter)"), "track"),
+    ("GET", re.compile(r"/api/runs/[^/]+/errors"), "download"),
+)
+
+
+class BusyGate:
+    """Answers a heavy request whose kind has every slot taken with 429 and Retry-After at once, before the app
+    parses its body or query: under a storm of retries the refusals cost the server next to nothing. (The
+    route takes its slot itself; this only spares the work of refusing it later.)"""
+
+    def __init__(self, app, slots):
+        self.app, self.slots = app, slots
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] == "http":
+            for method, pattern, kind in HEAVY_ROUTES:
+                if scope["method"] == method and pattern.fullmatch(scope["path"]):
+                    slots = getattr(self.slots, kind)
+                    if slots.full():
+                        retry = str(slots.retry_after_s).encode()
+                        return await send_problem(scope, send, 429, slots.busy_detail(),
+                                                  ((b"retry-after", retry),))
+                    break
+        return await self.app(scope, receive, send)

@@ -9,6 +9,7 @@ What a slot runs is a module-level function of picklable arguments; its answer c
 
 import asyncio
 import multiprocessing
+import os
 import threading
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -22,6 +23,9 @@ from app.services.errors import Busy
 # The Retry-After of a 429 from full slots: requests inside a budget of seconds free them soon.
 BUSY_RETRY_AFTER_S = 5
 KINDS = ("compute", "track", "download")
+# Request workers run this much nicer than the server process, so that its event loop, health and small reads
+# keep the CPU they need when the machine is busy.
+WORKER_NICENESS = 10
 
 _pools: dict[int, ProcessPoolExecutor] = {}
 _pools_guard = threading.Lock()
@@ -32,7 +36,8 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
     server process with the same number of slots."""
     with _pools_guard:
         if workers not in _pools:
-            _pools[workers] = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+            nicer = {"initializer": os.nice, "initargs": (WORKER_NICENESS,)} if hasattr(os, "nice") else {}
+            _pools[workers] = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), **nicer)
         return _pools[workers]
 
 
@@ -47,16 +52,25 @@ class ComputeSlots:
     def __init__(self, name: str, slots: int, pool: ProcessPoolExecutor, retry_after_s: int):
         self.name, self.slots, self.pool, self.retry_after_s = name, slots, pool, retry_after_s
         self._free = threading.BoundedSemaphore(slots)
+        self._taken = 0  # changed by the event loop only (admitted() is entered and left there)
+
+    def busy_detail(self) -> str:
+        return f"all {self.slots} {self.name} slots are busy; retry in {self.retry_after_s} s (or submit a job)"
+
+    def full(self) -> bool:
+        """Whether every slot is taken now."""
+        return self._taken >= self.slots
 
     @contextmanager
     def admitted(self) -> Iterator[None]:
         """Hold one slot for the block; Busy (429, Retry-After) at once when every slot is taken."""
         if not self._free.acquire(blocking=False):
-            raise Busy(f"all {self.slots} {self.name} slots are busy; retry in {self.retry_after_s} s (or submit a "
-                       "job)", self.retry_after_s)
+            raise Busy(self.busy_detail(), self.retry_after_s)
+        self._taken += 1
         try:
             yield
         finally:
+            self._taken -= 1
             self._free.release()
 
     async def submit(self, function, *args):
@@ -79,5 +93,17 @@ class RequestSlots:
     one shared pool of 3 x slots worker processes."""
 
     def __init__(self, slots: int, retry_after_s: int = BUSY_RETRY_AFTER_S):
-        pool = shared_pool(len(KINDS) * slots)
-        self.compute, self.track, self.download = (ComputeSlots(kind, slots, pool, retry_after_s) for kind in KINDS)
+        self.pool, self.workers = shared_pool(len(KINDS) * slots), len(KINDS) * slots
+        self.compute, self.track, self.download = (ComputeSlots(kind, slots, self.pool, retry_after_s)
+                                                   for kind in KINDS)
+
+    def warm(self) -> threading.Thread:
+        """Start the pool's worker processes now, on a thread of their own (a process started on demand would be
+        started by the event loop that submits to it, holding it for a fraction of a second each)."""
+        def start() -> None:
+            for future in [self.pool.submit(os.getpid) for _ in range(self.workers)]:
+                future.result()
+
+        thread = threading.Thread(target=start, name="gaiarel-request-workers", daemon=True)
+        thread.start()
+        return thread

@@ -140,3 +140,23 @@ def test_a_studys_memory_is_priced_from_its_truncation_count(rows, peak_gb):
                          only=effects[:rows], combinations=pairs)
     assert len(config.truncations()) == rows
     assert 0.97 * peak_gb <= estimate_cost(config).memory_bytes / 1e9 <= 1.25 * peak_gb
+
+
+@pytest.mark.parametrize(("method", "path", "kind"), [
+    ("POST", "/api/selection", "compute"), ("POST", "/api/star-lensing", "compute"),
+    ("GET", "/api/track", "track"), ("GET", "/api/runs/any/errors", "download"),
+])
+def test_a_kind_whose_slots_are_full_is_refused_before_parsing(idle, method, path, kind):
+    """With every slot of its kind taken, a heavy request gets 429 + Retry-After at once, even with a body or
+    query that would be a 422 (BusyGate answers before anything is parsed); other kinds and reads still pass."""
+    slots = getattr(idle.app.state.slots, kind)
+    slots._taken = slots.slots  # as while `slots` requests of this kind compute
+    try:
+        response = idle.request(method, path, content=b"{not json", headers={"Content-Type": "application/json"})
+        assert_problem(response, 429)
+        assert response.headers["retry-after"] == "5"
+        assert idle.get("/api/health").status_code == 200
+        other = "/api/limb" if kind != "track" else "/api/limits"
+        assert idle.get(other).status_code == 200
+    finally:
+        slots._taken = 0

@@ -4,6 +4,7 @@ answered 200 or 429 with Retry-After (never queued for minutes, never a 5xx); 20
 shipped run's map build its catalogue once (each within 3 s, server peak memory within 1 GB); and every defect
 of the reliability probe answers its problem document instead of a 500 or a 200."""
 
+import multiprocessing
 import shutil
 import threading
 import time
@@ -48,13 +49,13 @@ def served(tmp_path, pipeline_run):
     server.stop()
 
 
-def _heavy(url: str, index: int, stop: threading.Event) -> list[tuple[int, str | None]]:
-    """One heavy client: downloads, tracks or selections in a loop until stopped, waiting Retry-After after a 429
-    (so the 50 clients come back together, in bursts); (status, Retry-After) of each answer."""
+def _heavy(url: str, index: int, deadline: float, retry_s: float | None) -> list[tuple[int, str | None]]:
+    """One heavy client: downloads, tracks or selections in a loop until the deadline, waiting Retry-After after a
+    429 (or `retry_s`, sooner than asked); (status, Retry-After) of each answer."""
     kind = index % 3
     answers = []
     with httpx.Client(base_url=url, timeout=120.0) as client:
-        while not stop.is_set():
+        while time.monotonic() < deadline:
             if kind == 0:
                 response = client.get("/api/runs/small-uniform/errors", params={"format": "votable"})
             elif kind == 1:
@@ -63,17 +64,30 @@ def _heavy(url: str, index: int, stop: threading.Event) -> list[tuple[int, str |
                 response = client.post("/api/selection", json=SELECTION)
             answers.append((response.status_code, response.headers.get("retry-after")))
             if response.status_code == 429:
-                stop.wait(float(response.headers["retry-after"]))  # as the 429 asks
+                time.sleep(min(retry_s or float(response.headers["retry-after"]),
+                               max(deadline - time.monotonic(), 0.0)))
     return answers
 
 
-def test_fifty_heavy_clients_leave_health_and_small_reads_answering(served):
+def heavy_load(url: str, clients: int, seconds: float, retry_s: float | None, answers) -> None:
+    """`clients` heavy clients for `seconds` (run in a process of its own, so that the probe's latencies are the
+    server's, not this load's); puts every (status, Retry-After) on the `answers` queue."""
+    deadline = time.monotonic() + seconds
+    with ThreadPoolExecutor(clients) as pool:
+        futures = [pool.submit(_heavy, url, i, deadline, retry_s) for i in range(clients)]
+        answers.put([answer for future in futures for answer in future.result()])
+
+
+@pytest.mark.parametrize("retry_s", [None])  # None: as the 429's Retry-After asks
+def test_fifty_heavy_clients_leave_health_and_small_reads_answering(served, retry_s):
     server, _ = served
-    stop = threading.Event()
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    load = context.Process(target=heavy_load, args=(server.url, HEAVY_CLIENTS, LOAD_SECONDS + 3.0, retry_s, queue))
+    load.start()
     latencies = {"/api/health": [], "/api/runs/small-uniform": []}
-    with ThreadPoolExecutor(HEAVY_CLIENTS) as pool:
-        heavy = [pool.submit(_heavy, server.url, i, stop) for i in range(HEAVY_CLIENTS)]
-        time.sleep(2.0)  # every client has sent its first request
+    try:
+        time.sleep(3.0)  # the load process has started and every client has sent its first request
         with httpx.Client(base_url=server.url, timeout=30.0) as probe:
             deadline = time.monotonic() + LOAD_SECONDS
             while time.monotonic() < deadline:
@@ -82,8 +96,9 @@ def test_fifty_heavy_clients_leave_health_and_small_reads_answering(served):
                     assert probe.get(path).status_code == 200
                     times.append(time.perf_counter() - started)
                 time.sleep(0.1)
-        stop.set()
-        answers = [answer for future in heavy for answer in future.result()]
+        answers = queue.get(timeout=300)
+    finally:
+        load.join(300)
     statuses = {status: sum(1 for s, _ in answers if s == status) for status in {s for s, _ in answers}}
     print(f"heavy answers {statuses}; " + "; ".join(
         f"{path}: {len(t)} probes, max {max(t):.3f} s, median {sorted(t)[len(t) // 2]:.3f} s"
