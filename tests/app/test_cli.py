@@ -269,7 +269,8 @@ def test_solve_on_a_local_cluster_writes_the_same_errors(gaiarel, tmp_path):
     import numpy as np
     from astropy.table import Table
 
-    common = ["solve", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00", "--seed", "4"]
+    common = ["solve", "--sources", "600", "--catalog", "uniform", "--end", "2015-01-01T00:00", "--seed", "4",
+              "--global-parameters", "none"]  # a Dask cluster fits no global parameters
     assert gaiarel(*common, "--out", str(tmp_path / "here")).returncode == 0
     assert gaiarel(*common, "--workers", "2", "--out", str(tmp_path / "cluster")).returncode == 0
     a, b = Table.read(tmp_path / "here" / "errors.fits"), Table.read(tmp_path / "cluster" / "errors.fits")
