@@ -31,7 +31,9 @@ ERROR_COLUMNS = tuple(f"d_{name}" for name in PARAMETERS)
 
 def recompute(stats: dict, out_dir: Path, progress=None) -> dict:
     """Run the experiment a stats.json document records into out_dir; returns the new stats.json."""
-    config = stats["config"]
+    from core.experiment.config import recorded_config
+
+    config = recorded_config(stats)  # options the run predates: the values it used
     if config.get("model") == "analytic":
         from core.experiment.analytic import run_analytic
         from core.experiment.config import AnalyticConfig

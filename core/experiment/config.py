@@ -502,6 +502,25 @@ class AnalyticConfig(ScanningLawConstants, ObservingPeriod):
         return self.extra_deflectors[0].added_to(RelativityModel(), "extra-1").deflectors
 
 
+# Options added after runs were shipped, with the values every run made before them used: a recorded config
+# without the key meant these (the shipped runs of app/data/runs).
+BEFORE_THE_OPTION = {"observer": "sun-earth-line", "global_parameters": []}
+
+
+def recorded_config(stats: dict) -> dict:
+    """The config a stats.json document's run was computed with, as data for RunConfig or AnalyticConfig: the
+    options it predates (BEFORE_THE_OPTION) filled with the values it used, and an automatic knot interval
+    replaced by the one it recorded (`knot_seconds`; the automatic rule has changed since: at least 3600 s)."""
+    config = {**stats["config"]}
+    analytic = config.get("model") == "analytic"
+    for key, value in BEFORE_THE_OPTION.items():
+        if key not in config and (not analytic or key == "observer"):
+            config[key] = value
+    if not analytic and config.get("knot_seconds") is None and stats.get("knot_seconds") is not None:
+        config["knot_seconds"] = float(stats["knot_seconds"])
+    return config
+
+
 def validate_run_config(data: dict, limits: CostLimits) -> "RunConfig":
     """A RunConfig from plain data, checked against the cost limits too (ValidationError naming the field)."""
     return RunConfig.model_validate(data, context={"limits": limits})

@@ -1,0 +1,25 @@
+"""A recorded config is read with the values its run used for the options it predates (core.experiment.config)."""
+
+import json
+from pathlib import Path
+
+from core.experiment.config import AnalyticConfig, RunConfig, recorded_config
+
+SHIPPED = Path(__file__).parents[3] / "app" / "data" / "runs"
+
+
+def test_a_shipped_run_is_read_with_the_observer_and_knots_it_used():
+    stats = json.loads((SHIPPED / "truncations" / "jupiter" / "stats.json").read_text())
+    assert "observer" not in stats["config"] and stats["config"]["knot_seconds"] is None
+    config = RunConfig.model_validate(recorded_config(stats))
+    assert config.observer == "sun-earth-line" and config.global_parameters == []
+    assert config.knot_seconds == stats["knot_seconds"]
+    analytic = json.loads((SHIPPED / "analytic-jupiter" / "stats.json").read_text())
+    assert AnalyticConfig.model_validate(recorded_config(analytic)).observer == "sun-earth-line"
+
+
+def test_a_fresh_config_is_kept_as_recorded():
+    config = RunConfig(sources=10, knot_seconds=1800.0).model_dump(mode="json")
+    stats = {"config": config, "knot_seconds": 1800.0}
+    assert recorded_config(stats) == config
+    assert RunConfig.model_validate(recorded_config(stats)).observer == "lissajous-l2"
