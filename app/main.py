@@ -43,7 +43,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store.recover_interrupted(requeue=settings.requeue_interrupted, reason=RESTART_REASON)
             service.sync_precomputed()
             manager.start()
-            slots.warm()
+            await asyncio.to_thread(slots.warm().join, 120)  # request workers up (and named, niced) before serving
             try:
                 yield
             finally:

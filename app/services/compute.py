@@ -18,6 +18,7 @@ from contextlib import contextmanager
 from fastapi.responses import Response
 from pydantic import BaseModel
 
+from app.services import request_worker
 from app.services.errors import Busy
 
 # The Retry-After of a 429 from full slots: requests inside a budget of seconds free them soon.
@@ -36,8 +37,9 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
     server process with the same number of slots."""
     with _pools_guard:
         if workers not in _pools:
-            nicer = {"initializer": os.nice, "initargs": (WORKER_NICENESS,)} if hasattr(os, "nice") else {}
-            _pools[workers] = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), **nicer)
+            _pools[workers] = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                                  initializer=request_worker.initialize,
+                                                  initargs=(WORKER_NICENESS,))
         return _pools[workers]
 
 

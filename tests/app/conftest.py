@@ -56,12 +56,33 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def spawned_workers_with_env(name: str, value: str) -> set[int]:
-    """PIDs of multiprocessing 'spawn' children whose environment has name=value (Linux /proc)."""
+def request_workers_with_env(name: str, value: str) -> set[int]:
+    """PIDs of the request workers (app.services.request_worker) whose environment has name=value."""
+    from app.services.request_worker import REQUEST_WORKER_NAME
+
     needle = f"{name}={value}".encode()
     pids = set()
     for entry in Path("/proc").glob("[0-9]*"):
         try:
+            if (entry / "comm").read_text().strip() == REQUEST_WORKER_NAME and \
+                    needle in (entry / "environ").read_bytes().split(b"\0"):
+                pids.add(int(entry.name))
+        except OSError:
+            continue
+    return pids
+
+
+def spawned_workers_with_env(name: str, value: str) -> set[int]:
+    """PIDs of multiprocessing 'spawn' children whose environment has name=value (Linux /proc): the job workers,
+    not the request workers (app.services.request_worker names those)."""
+    from app.services.request_worker import REQUEST_WORKER_NAME
+
+    needle = f"{name}={value}".encode()
+    pids = set()
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            if (entry / "comm").read_text().strip() == REQUEST_WORKER_NAME:
+                continue
             spawned = b"spawn_main" in (entry / "cmdline").read_bytes()
             if spawned and needle in (entry / "environ").read_bytes().split(b"\0"):
                 pids.add(int(entry.name))

@@ -5,6 +5,7 @@ shipped run's map build its catalogue once (each within 3 s, server peak memory 
 of the reliability probe answers its problem document instead of a 500 or a 200."""
 
 import multiprocessing
+import os
 import shutil
 import threading
 import time
@@ -15,7 +16,7 @@ import httpx
 import pytest
 
 from app.settings import PACKAGED_STATIC_RUNS_DIR
-from tests.app.conftest import LiveServer
+from tests.app.conftest import LiveServer, request_workers_with_env, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -166,3 +167,15 @@ def test_the_probes_defects_answer_their_problems(served, tmp_path):
         assert refused.status_code == 405 and refused.headers["allow"] == "GET, POST"
         listed = client.get("/api/runs/small-uniform").json()
         assert "maps/dec_uas.fits" in listed["damaged"] or "errors.fits" in listed["damaged"]
+
+
+def test_a_killed_server_leaves_no_request_worker(served):
+    """The request workers (started with the server, niced, named) exit by themselves when the server is killed."""
+    server, _ = served
+    workers = request_workers_with_env("GAIAREL_DATA_DIR", str(server.data_dir))
+    assert len(workers) == 6  # 3 kinds x GAIAREL_REQUEST_SLOTS (2)
+    assert all(os.getpriority(os.PRIO_PROCESS, pid) >= os.getpriority(os.PRIO_PROCESS, server.process.pid) + 10
+               for pid in workers)
+    server.kill()
+    wait_for(lambda: not request_workers_with_env("GAIAREL_DATA_DIR", str(server.data_dir)), 30,
+             message="the request workers to exit")
