@@ -6,7 +6,7 @@ on the Which bodies page, the default selection (14 candidates, 2000 gaia-bright
 (Jupiter at 10 µas, 20,000 sources), each computed by the API in the request.
 Each time runs from the input (or the page load) until the browser holds the new plot data. Prints the table
 and the load average (`uptime`); run it under `flock /tmp/gaiarel-bench.lock python bench/dashboard.py`.
-Screenshots of each page at 1280x720 go to test-output/bench-*.png.
+Screenshots of each page at 1280x720 (full page) go to --shots (default test-output/), bench-*.png.
 """
 
 import argparse
@@ -71,9 +71,15 @@ def one_pass(browser, url, shots: Path | None) -> dict:
     dec = page.locator(".gaiarel-track-dec input")
     dec.fill("-20")
     times["Track: input change"] = _timed(lambda: dec.press("Enter"), changed(page.evaluate(plot_data_js())))
+    parallax = page.locator(".gaiarel-track-parallax input")
+    parallax.fill("40")
+    times["Track: parallax change"] = _timed(lambda: parallax.press("Enter"), changed(page.evaluate(plot_data_js())))
     shot("track")
     times["Encounter: first plot"] = _timed(lambda: open_tab(page, "Encounter"),
                                             visible(".gaiarel-encounter-plot canvas"))
+    eps = page.locator(".gaiarel-encounter-eps-ra input")
+    eps.fill("30")
+    times["Encounter: input change"] = _timed(lambda: eps.press("Enter"), changed(page.evaluate(plot_data_js())))
     shot("encounter")
     times["Results: first map"] = _timed(lambda: open_tab(page, "Results"), visible(".gaiarel-sky-map canvas"))
     times["Results: run switch"] = _timed(lambda: select_option(page, ".gaiarel-results-run select", JUPITER_RUN),
@@ -102,6 +108,9 @@ def one_pass(browser, url, shots: Path | None) -> dict:
     times["Bodies: default cross section"] = _timed(click(".gaiarel-cross-submit button"),
                                                     visible(".gaiarel-cross-summary", "at least once"))
     shot("bodies")
+    shared = f"{url}/?tab=results&run={JUPITER_RUN}&parameter=dec_uas&frame=ecliptic"
+    times["Results: shared URL load"] = _timed(lambda: page.goto(shared),
+                                               titled(f"{JUPITER_RUN}: δ error [µas] (nside 64, ecliptic"))
     context.close()
     return times
 
@@ -109,12 +118,13 @@ def one_pass(browser, url, shots: Path | None) -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--shots", type=Path, default=REPO / "test-output", help="folder of the screenshots")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="gaiarel-bench-dashboard-"))
     server = LiveServer(tmp / "data", {"GAIAREL_STATIC_RUNS_DIR": str(PACKAGED_STATIC_RUNS_DIR)}, tmp / "server.log")
     server.start()
-    shots = REPO / "test-output"
-    shots.mkdir(exist_ok=True)
+    shots = args.shots
+    shots.mkdir(parents=True, exist_ok=True)
     try:
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS,

@@ -5,6 +5,7 @@ Delta delta = delta - delta_0 in mas. Sky-plane plots are drawn East (increasing
 scale (`equal_scale_ranges`).
 """
 
+import datetime as dt
 import math
 
 import healpy as hp
@@ -13,7 +14,7 @@ import numpy as np
 from core.physics.constants import DAYS_PER_JULIAN_YEAR
 from core.physics.time import julian_epoch_to_jd
 from core.products.stats import HISTOGRAM_FLOOR
-from core.vocabulary import PARAMETERS
+from core.vocabulary import ADDABLE_BODIES, DEFAULT_BODIES, MINOR_BODY_NAMES, PARAMETERS
 
 MAS_PER_DEG = 3.6e6
 # Sky-map colours are clipped symmetrically at this percentile of |value| (hover shows the exact value).
@@ -305,17 +306,44 @@ def count_text(n) -> str:
     return str(n)
 
 
+# Plain names of the effects and bodies (the API keeps its identifiers).
+EFFECT_NAMES = {"alpha-cen": "alpha Cen", "quadrupoles": "the quadrupoles",
+                "relativistic-aberration": "relativistic aberration",
+                **{body: body.capitalize() for body in (*DEFAULT_BODIES, *MINOR_BODY_NAMES)}}
+
+
+def effect_name(effect: str) -> str:
+    """'jupiter' -> 'Jupiter', 'alpha-cen' -> 'alpha Cen', 'relativistic-aberration' -> 'relativistic aberration'."""
+    return EFFECT_NAMES.get(effect, effect.replace("-", " "))
+
+
+def _period_years(config: dict) -> float | None:
+    try:
+        start, end = (dt.datetime.fromisoformat(config[key]) for key in ("start", "end"))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return (end - start).total_seconds() / 86400.0 / DAYS_PER_JULIAN_YEAR
+
+
 def run_name(run: dict) -> str:
-    """The API's `name` when given, else 'no jupiter, 1e6 src' ('full model' when nothing is missing), with
-    the truncation label of a study row or 'analytic'."""
+    """The API's `name` when given, else the run in words: 'no Jupiter, 1e6 sources, 5 yr' ('full model' when
+    nothing is left out; a body outside the full model that the run adds to the truth and leaves out of the fit
+    as '+ alpha Cen (added to the truth)'), with ', analytic' for the analytic model."""
     if run.get("name"):
         return run["name"]
     config = run.get("config") or {}
     missing = missing_effects(config)
-    extra = " + extra deflector" if config.get("extra_deflectors") else ""
-    parts = [(("no " + ", ".join(missing)) if missing else "full model") + extra]
+    left_out = [effect_name(m) for m in missing if m not in ADDABLE_BODIES]
+    added = [f"+ {effect_name(m)} (added to the truth)" for m in missing if m in ADDABLE_BODIES]
+    if config.get("extra_deflectors"):
+        added.append("+ extra deflector (in the truth)")
+    words = " ".join(filter(None, ["no " + ", ".join(left_out) if left_out else "", *added])) or "full model"
+    parts = [words]
     if config.get("sources"):
-        parts.append(f"{count_text(config['sources'])} src")
+        parts.append(f"{count_text(config['sources'])} sources")
+    years = _period_years(config)
+    if years is not None:
+        parts.append(f"{years:.2g} yr")
     if run_model(config) == "analytic":
         parts.append("analytic")
     return ", ".join(parts)
@@ -432,21 +460,54 @@ def comparison_rows(solver: dict, analytic: dict) -> dict:
 MAX_ERROR, ZERO_POINT = "max |error| [µas, µas/yr]", "parallax zero-point [µas]"
 
 
-def study_rows(table: dict) -> dict:
+ZERO_POINT_CHOICES = {"removed": "E_percent", "kept": "E_percent_raw"}
+
+
+def study_rows(table: dict, zero_point: str = "removed", threshold_percent: float = 1.0) -> dict:
     """A study's table (study.json) -> columns of the 'which effects matter' table, one row per truncation:
-    {"truncation", "E% κ=<k>" per kappa, MAX_ERROR, ZERO_POINT, "results"} (link to its run)."""
+    {"truncation", "E% κ=<k>" per kappa (texts, `e_percent_text`, with the interval where the study has one),
+    "above_<i>" per kappa (1 above threshold_percent, 0 within, -1 no value: the cell's colour), MAX_ERROR,
+    ZERO_POINT, "results"} (link to its run). zero_point: 'removed' (E_percent) or 'kept' (E_percent_raw)."""
+    key, n = ZERO_POINT_CHOICES[zero_point], table["n_sources"]
     columns = {"truncation": []}
     columns.update({f"E% κ={kappa:g}": [] for kappa in table["kappa"]})
     columns.update({MAX_ERROR: [], ZERO_POINT: [], "results": []})
+    columns.update({f"above_{i}": [] for i in range(len(table["kappa"]))})
     for row in table["rows"]:
         columns["truncation"].append(row["label"])
-        for kappa, value in zip(table["kappa"], row["E_percent"], strict=False):
-            columns[f"E% κ={kappa:g}"].append(np.nan if value is None else value)
+        values = row.get(key) or [None] * len(table["kappa"])
+        intervals = row.get(f"{key}_ci95") or [None] * len(table["kappa"])
+        for i, (kappa, value, interval) in enumerate(zip(table["kappa"], values, intervals, strict=True)):
+            columns[f"E% κ={kappa:g}"].append(e_percent_text(value, n, interval))
+            columns[f"above_{i}"].append(-1 if value is None else int(value > threshold_percent))
         columns[MAX_ERROR].append(np.nan if row["max_abs_error"] is None else row["max_abs_error"])
-        zero_point = row.get("parallax_zero_point_uas")
-        columns[ZERO_POINT].append(np.nan if zero_point is None else zero_point)
+        zero_point_uas = row.get("parallax_zero_point_uas")
+        columns[ZERO_POINT].append(np.nan if zero_point_uas is None else zero_point_uas)
         columns["results"].append(results_link(row["run_id"]) if row.get("run_id") else "")
     return columns
+
+
+def study_csv(table: dict) -> str:
+    """The study's table as CSV: one row per truncation, E% with the zero-point removed and kept per kappa (%),
+    the largest error (µas, µas/yr) and the parallax zero-point (µas)."""
+    header = ["truncation", *(f"E_percent_kappa_{k:g}" for k in table["kappa"]),
+              *(f"E_percent_raw_kappa_{k:g}" for k in table["kappa"]), "max_abs_error", "parallax_zero_point_uas"]
+    lines = [",".join(header)]
+    for row in table["rows"]:
+        values = [*(row.get("E_percent") or [None] * len(table["kappa"])),
+                  *(row.get("E_percent_raw") or [None] * len(table["kappa"])), row.get("max_abs_error"),
+                  row.get("parallax_zero_point_uas")]
+        lines.append(",".join([row["label"], *("" if v is None else repr(float(v)) for v in values)]))
+    return "\n".join(lines) + "\n"
+
+
+def shipped_text(stats: dict) -> str:
+    """What the run's per-source table holds: every source, or only the most affected ones it ships."""
+    shipped, n = stats.get("shipped_sources"), stats.get("n_sources")
+    if shipped is None or n is None or shipped >= n:
+        return "The run's table holds all its sources."
+    return (f"The run ships only its {shipped} most affected sources of {n} ({stats.get('shipped_selection') or ''}):"
+            " a pixel lists those of them that lie in it.")
 
 
 def source_rows(columns: dict, keep=None) -> dict:

@@ -10,6 +10,7 @@ Every page's inputs are mirrored in the URL query (`pn.state.location.sync`), so
 import ast
 import asyncio
 import datetime as dt
+import io
 import json
 import time
 
@@ -534,6 +535,9 @@ def _epoch_of_iso(iso: str) -> float:
     return 2000.0 + (date - dt.datetime(2000, 1, 1, 12)).total_seconds() / 86400.0 / DAYS_PER_YEAR
 
 
+SELECT_PIXELS_TEXT = "Click a map pixel or drag a box (box-select tool) to list its sources."
+
+
 class ResultsPage(Session, param.Parameterized):
     """A done run's statistics, histograms and sky maps (difference to another run), the sources of a map
     selection, box plots across runs, solver vs analytic."""
@@ -566,8 +570,7 @@ class ResultsPage(Session, param.Parameterized):
         self.histograms = [plots.HistogramPlot(name) for name in PARAMETERS]
         self.sky_map = plots.SkyMapPlot(on_select=self._select_pixels)
         self.map_pane = _bokeh(self.sky_map.figure, "sky-map")
-        self.selection_text = pn.pane.Markdown("Click a map pixel or drag a box (box-select tool) to list its sources.",
-                                               css_classes=_css("selection"))
+        self.selection_text = pn.pane.Markdown(SELECT_PIXELS_TEXT, css_classes=_css("selection"))
         self.sources_table, self.sources = plots.source_table()
         self.sources.selected.on_change("indices", self._source_clicked)
         self.boxplot = plots.BoxPlot()
@@ -635,6 +638,8 @@ class ResultsPage(Session, param.Parameterized):
             + f"\n\n{solver_text(stats)}")
         self.links.object = "Download: " + " · ".join(
             f"[{label}]({url})" for label, url in download_links(self.run, PARAMETERS))
+        self.sources.data = {name: [] for name in self.sources.data}
+        self.selection_text.object = f"{SELECT_PIXELS_TEXT} {compute.shipped_text(stats)}"
         rows = compute.e_percent_rows(stats)
         self.e_source.data = {"κ": rows["kappa"], "E%": rows["E_percent"], "E% raw": rows["E_percent_raw"]}
         for plot in self.histograms:
@@ -699,7 +704,8 @@ class ResultsPage(Session, param.Parameterized):
     def _list_sources(self, rows: dict, where: str):
         self.sources.data = rows
         self.selection_text.object = (f"{len(rows['source_id'])} source(s) of the run's table {where}. "
-                                      "Click a source to open its Track over the run's period.")
+                                      "Click a source to open its Track over the run's period. "
+                                      + compute.shipped_text(self._stats.get(self.run) or {}))
 
     @param.depends("lookup", watch=True)
     async def find_source(self):
@@ -788,12 +794,11 @@ class ResultsPage(Session, param.Parameterized):
     def panel(self):
         controls = _controls(self, [*self.INPUTS, "lookup", "compare"], "Results", "results",
                              compare=pn.widgets.MultiChoice, lookup=pn.widgets.TextInput)
-        return pn.Row(controls, pn.Column(
-            self.alert, self.summary, self.links, pn.Row(_bokeh(self.e_table), self.help, sizing_mode="stretch_width"),
-            "#### Histograms of |error|",
-            pn.GridBox(*(_bokeh(plot.figure) for plot in self.histograms), ncols=3), "#### Sky map", self.busy_note,
-            pn.Row(self.map_pane),
-            self.selection_text, pn.Row(_bokeh(self.sources_table, "sources-table")), "#### Across runs",
+        return pn.Row(controls, pn.Column(  # the map first, as astronomers read a run
+            self.alert, self.summary, "#### Sky map", self.busy_note, pn.Row(self.map_pane),
+            self.selection_text, pn.Row(_bokeh(self.sources_table, "sources-table")), self.links,
+            pn.Row(_bokeh(self.e_table), self.help, sizing_mode="stretch_width"), "#### Histograms of |error|",
+            pn.GridBox(*(_bokeh(plot.figure) for plot in self.histograms), ncols=3), "#### Across runs",
             pn.Row(_bokeh(self.boxplot.figure)), "#### Solver vs analytic", self.comparison_text,
             pn.Row(_bokeh(self.comparison_table)), pn.Row(_bokeh(self.curves.figure)), sizing_mode="stretch_width"),
             sizing_mode="stretch_width")
@@ -816,15 +821,28 @@ show whether a model needs the effect.
 
 
 class EffectsPage(Session, param.Parameterized):
-    """The study's central table: E%(kappa) of every shipped truncation side by side, each row linking to its
-    run, with the box plots of the truncations' errors."""
+    """The study's central table: E%(kappa) of every shipped truncation side by side (zero-point removed or
+    kept, cells coloured against a threshold), each row linking to its run, a study.csv download, and the box
+    plots of the truncations' errors."""
+
+    zero_point = param.Selector(default="removed", objects=list(compute.ZERO_POINT_CHOICES),
+                                label="parallax zero-point", doc="E% with the global parallax offset removed or kept")
+    threshold_percent = param.Number(1.0, label="colour: E% above [%]",
+                                     doc="cells above this E% are coloured red, those at or below it green")
+
+    INPUTS = ("zero_point", "threshold_percent")
 
     def __init__(self, client: ApiClient, **params):
         super().__init__(**params)
         self._bind()
         self.client = client
+        self.studies: list[dict] = []
         self.alert = _error_alert("effects-error")
         self.tables = pn.Column(css_classes=_css("effects"), sizing_mode="stretch_width")
+        # built with the page (a widget first built in a later callback asks the CDN for its stylesheets)
+        self.download = pn.widgets.FileDownload(callback=self._csv, filename="study.csv", button_type="light",
+                                                label="Download study.csv", css_classes=_css("effects-download"),
+                                                width=220)
         self.boxplot = plots.BoxPlot()
 
     async def load(self):
@@ -837,29 +855,49 @@ class EffectsPage(Session, param.Parameterized):
         run_ids = [row["run_id"] for study in studies for row in (study.get("table") or {}).get("rows", [])
                    if row.get("run_id")]
         stats = await asyncio.gather(*(self.client.stats(run_id) for run_id in run_ids))
-        await self._apply(self._draw, studies, dict(zip(run_ids, stats, strict=False)))
+        self.studies = studies
+        await self._apply(self._draw, dict(zip(run_ids, stats, strict=True)))
 
-    def _draw(self, studies: list[dict], stats_by_run: dict[str, dict]):
-        items = []
-        for study in studies:
-            table = study.get("table")
-            if not table:
-                continue
-            columns = compute.study_rows(table)
-            data_table, _ = plots.data_table(columns, links=("results",), height=min(480, 30 + 26 * len(table["rows"])),
-                                             width=900, widths={"truncation": 150, "results": 50,
-                                                                compute.MAX_ERROR: 150,
-                                                     compute.ZERO_POINT: 150})
-            items += [pn.pane.Markdown(f"**Study `{study['id']}`**: {table['n_sources']} sources, "
-                                       f"{table['n_observations']} observations"), _bokeh(data_table, "effects-table")]
-        self.tables.objects = items or [pn.pane.Markdown("No finished study.")]
+    def _csv(self) -> io.StringIO:
+        """study.csv of the (first) finished study's table."""
+        tables = [study["table"] for study in self.studies if study.get("table")]
+        return io.StringIO(compute.study_csv(tables[0]) if tables else "")
+
+    @param.depends("zero_point", "threshold_percent", watch=True)
+    async def redraw(self):
+        await self._apply(self._draw_tables)
+
+    def _draw(self, stats_by_run: dict[str, dict]):
+        self._draw_tables()
         if stats_by_run:
-            names = {row["run_id"]: row["label"] for study in studies
+            names = {row["run_id"]: row["label"] for study in self.studies
                      for row in (study.get("table") or {}).get("rows", [])}
             self.boxplot.update(stats_by_run, names)
 
+    def _draw_tables(self):
+        items = []
+        for study in self.studies:
+            table = study.get("table")
+            if not table:
+                continue
+            columns = compute.study_rows(table, self.zero_point, self.threshold_percent)
+            flags = [f"above_{i}" for i in range(len(table["kappa"]))]
+            e_columns = [f"E% κ={kappa:g}" for kappa in table["kappa"]]
+            data_table, _ = plots.data_table(
+                columns, links=("results",), height=min(520, 30 + 26 * len(table["rows"])), width=990,
+                widths={"truncation": 150, "results": 45, compute.MAX_ERROR: 130, compute.ZERO_POINT: 140,
+                        **{name: 85 for name in e_columns}},
+                formatters={name: plots.threshold_formatter(flag) for name, flag in zip(e_columns, flags, strict=True)},
+                hidden=flags)
+            items += [pn.pane.Markdown(f"**Study `{study['id']}`**: {table['n_sources']} sources, "
+                                       f"{table['n_observations']} observations; E% with the parallax zero-point "
+                                       f"**{self.zero_point}**; red: E% above {self.threshold_percent:g} %"),
+                      _bokeh(data_table, "effects-table")]
+        self.tables.objects = items or [pn.pane.Markdown("No finished study.")]
+
     def panel(self):
-        return pn.Column(pn.pane.Markdown(EFFECTS_TEXT, width=900), self.alert, self.tables,
+        controls = _controls(self, self.INPUTS, "Table", "effects")
+        return pn.Column(pn.pane.Markdown(EFFECTS_TEXT, width=900), self.alert, controls, self.tables, self.download,
                          "#### Errors across the truncations",
                          pn.Row(_bokeh(self.boxplot.figure)), sizing_mode="stretch_width")
 
@@ -1060,6 +1098,7 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
 
     sync_url(navigation, {"tab": "tab"})  # ?tab=results&run=<id>&parameter=... (the links of the tables)
     sync_url(results, {name: name for name in (*ResultsPage.INPUTS, "compare", "lookup")})
+    sync_url(effects, {name: f"effects_{name}" for name in EffectsPage.INPUTS})
     sync_url(track, {name: f"track_{name}" for name in TrackPage.INPUTS})
     sync_url(encounter, {name: f"encounter_{name}" for name in (*EncounterPage.INPUTS, "zoom_days")})
     selection.sync_url()  # select_<field>, cross_<field>; select_shown=true computes on open

@@ -45,6 +45,7 @@ K_COLOUR, N_COLOUR = "black", "red"
 BODY_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
                 "#17becf", "#d62728")
 MAP_PALETTE = colorcet.coolwarm
+GALACTIC_COLOUR = "#7b3294"
 # Map cells: no source (empty pixel), |value| below the run's numerical floor, and the sky's outside.
 EMPTY_COLOUR, BELOW_FLOOR_COLOUR = "#5a5a5a", "#c7e9c0"
 # Frames (px) of the sky-plane plots and the curves; the sky map's frame is 2:1 like the projection.
@@ -298,7 +299,10 @@ class SkyMapPlot:
         self.figure.text("x", "y", "text", source=self.labels, text_font_size="10px", text_align="align",
                          text_baseline="middle", background_fill_color="white", background_fill_alpha=0.7,
                          x_offset=2)
-        self.legend = _legend_below(self.figure, [("ecliptic", [reference])])
+        self.galactic = ColumnDataSource({"x": [], "y": []})
+        galactic = self.figure.line("x", "y", source=self.galactic, color=GALACTIC_COLOUR, line_dash="dotted",
+                                    line_width=2)
+        self.legend = _legend_below(self.figure, [("ecliptic", [reference]), ("Galactic plane", [galactic])])
         self.colour_bar = ColorBar(color_mapper=self.mapper, height=12, title="", title_text_font_size="11px",
                                    orientation="horizontal")
         self.figure.add_layout(self.colour_bar, "below")
@@ -317,6 +321,7 @@ class SkyMapPlot:
         name, x, y = skyraster.reference_line(frame)
         self.reference.data = {"x": x, "y": y}
         self.legend.items[0].label = {"value": name}
+        self.galactic.data = dict(zip(("x", "y"), skyraster.galactic_plane(frame), strict=True))
         self.labels.data = skyraster.graticule_labels(frame)
         tooltips = list(self.hover.tooltips)
         tooltips[1] = ("α, δ" if frame == "equatorial" else "λ, β", tooltips[1][1])  # the cursor's coordinates
@@ -418,17 +423,29 @@ class ECurvesPlot:
 
 
 LINK_TEMPLATE = '<% if (value) { %><a href="<%= value %>" target="_self">open</a><% } %>'
+# A cell coloured by its row's flag field: above the threshold, within it, no value.
+ABOVE_CELL_COLOUR, WITHIN_CELL_COLOUR = "#f6c9bd", "#d3ebcd"
+
+
+def threshold_formatter(flag: str) -> HTMLTemplateFormatter:
+    """The cell's text on a background from the row's `flag` field (1 above the threshold, 0 within, -1 none)."""
+    return HTMLTemplateFormatter(template=(
+        f'<span style="display:block;padding:0 4px;background:<%= {flag} > 0 ? "{ABOVE_CELL_COLOUR}" : '
+        f'({flag} < 0 ? "transparent" : "{WITHIN_CELL_COLOUR}") %>"><%= value %></span>'))
 
 
 def data_table(columns: dict, widths: dict | None = None, links=(), number_format="0.0000", height=260,
-               width=760, titles: dict | None = None, formatters: dict | None = None,
+               width=760, titles: dict | None = None, formatters: dict | None = None, hidden=(),
                **kwargs) -> tuple[DataTable, ColumnDataSource]:
     """A Bokeh DataTable of `columns` ({name: values}); columns in `links` render their value as a link,
-    `titles` and `formatters` replace a column's name and its formatter (by default from its first value)."""
+    `titles` and `formatters` replace a column's name and its formatter (by default from its first value);
+    `hidden` columns are in the source (for the formatters' templates) but not shown."""
     widths, titles, formatters = widths or {}, titles or {}, formatters or {}
     source = ColumnDataSource(columns)
     table_columns = []
     for name, values in columns.items():
+        if name in hidden:
+            continue
         if name in formatters:
             formatter = formatters[name]
         elif name in links:

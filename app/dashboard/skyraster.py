@@ -158,3 +158,22 @@ def reference_line(frame: str, n=721) -> tuple[str, np.ndarray, np.ndarray]:
         return ("ecliptic", *projected_line(ra, dec))
     lon, lat = from_equatorial(circle, np.zeros(n), "ecliptic")
     return ("celestial equator", *projected_line(lon, lat))
+
+
+# The Galactic north pole and centre in ICRS (deg; Hipparcos definition of the Galactic frame, ESA 1997, vol. 1,
+# section 1.5.3).
+GALACTIC_POLE_RADEC_DEG = (192.85948, 27.12825)
+GALACTIC_CENTRE_RADEC_DEG = (266.40499, -28.93617)
+
+
+def galactic_plane(frame: str, n=721) -> tuple[np.ndarray, np.ndarray]:
+    """Plane (x, y) of the Galactic equator (b = 0) in the display frame, NaN-separated at the seam."""
+    pole = _unit(*np.radians(GALACTIC_POLE_RADEC_DEG))
+    centre = _unit(*np.radians(GALACTIC_CENTRE_RADEC_DEG))
+    centre = centre - pole * (pole @ centre)  # orthogonal to the pole to the precision of the constants
+    centre /= np.linalg.norm(centre)
+    longitude = np.linspace(0.0, 2.0 * np.pi, n)
+    points = np.outer(centre, np.cos(longitude)) + np.outer(np.cross(pole, centre), np.sin(longitude))
+    ra, dec = _angles(points)
+    return projected_line(*from_equatorial(ra, dec, frame))
+

@@ -203,6 +203,17 @@ def test_graticule_and_labels_for_both_frames():
     assert name == "celestial equator" and np.nanmax(np.abs(y)) > 0.3
 
 
+@pytest.mark.parametrize("frame", ["equatorial", "ecliptic"])
+def test_the_galactic_plane_line_is_b_zero_in_healpy_galactic_frame(frame):
+    x, y = skyraster.galactic_plane(frame)
+    keep = np.isfinite(x)
+    lon, lat = skyraster.inverse_hammer_aitoff(x[keep], y[keep])
+    ra, dec = skyraster.to_equatorial(lon, lat, frame)
+    l_deg, b_deg = hp.Rotator(coord=["C", "G"])(np.degrees(ra), np.degrees(dec), lonlat=True)  # independent
+    assert np.max(np.abs(b_deg)) < 1e-3  # deg: the pole's constants to 1e-5 deg, the projection's round trip
+    assert np.ptp(np.mod(l_deg, 360.0)) > 350.0  # the whole circle
+
+
 def test_folded_histogram_is_the_histogram_of_the_absolute_error():
     errors = np.random.default_rng(1).normal(0, 5, (3000, 5))
     histogram = histograms(errors)["dec_uas"]
@@ -328,28 +339,41 @@ def test_symlog_maps_the_histogram_grid_to_equal_bins():
 
 def test_run_names_and_progress():
     assert compute.run_name({"name": "mine", "config": {}}) == "mine"
-    assert compute.run_name({"config": {"missing": ["jupiter"], "sources": 10**6}}) == "no jupiter, 1e6 src"
+    five_years = {"start": "2014-01-01T00:00", "end": "2019-01-01T00:00"}
+    assert compute.run_name({"config": {"missing": ["jupiter"], "sources": 10**6, **five_years}}) == \
+        "no Jupiter, 1e6 sources, 5 yr"
     assert compute.run_name({"config": {"missing": [], "sources": 20000, "extra_deflectors": [{}]}}) == \
-        "full model + extra deflector, 2e4 src"
+        "+ extra deflector (in the truth), 2e4 sources"
     assert compute.run_name({"config": {"missing": ["jupiter"], "model": "analytic", "sources": 1234}}) == \
-        "no jupiter, 1234 src, analytic"
+        "no Jupiter, 1234 sources, analytic"
+    assert compute.run_name({"config": {"missing": ["alpha-cen"], "sources": 10**6, **five_years}}) == \
+        "+ alpha Cen (added to the truth), 1e6 sources, 5 yr"
+    assert compute.run_name({"config": {"missing": ["relativistic-aberration"]}}) == "no relativistic aberration"
+    assert compute.run_name({"config": {"missing": [], "start": "2014-01-01T00:00", "end": "2014-07-01T00:00"}}) == \
+        "full model, 0.5 yr"
     running = {"status": "running", "stage": "solve", "iteration": 12, "stage_progress": 0.4, "elapsed_s": 62,
                "eta_s": 30.2}
     assert compute.progress_text(running) == "solve, PCG iteration 12, 40 % of the stage; elapsed 1 min 02 s, ETA 30 s"
     assert compute.progress_text({"status": "queued", "stage": None}) == "queued"
     rows = compute.runs_rows([{"id": "r1", "status": "done", "progress": 1.0, "config": {"missing": ["moon"]},
                                "created_at": "2026-12-15T08:43:26.391+00:00", "kind": "run"}])
-    assert rows["results"] == ["?tab=results&run=r1"] and rows["name"] == ["no moon"]
+    assert rows["results"] == ["?tab=results&run=r1"] and rows["name"] == ["no Moon"]
 
 
 def test_study_rows_link_each_truncation_to_its_run():
-    table = {"kappa": [0.1, 1.0], "rows": [
-        {"label": "jupiter", "E_percent": [98.0, 21.0], "max_abs_error": 219.0, "parallax_zero_point_uas": -1.3,
-         "run_id": "truncations-jupiter"},
-        {"label": "moon", "E_percent": [0.0, None], "max_abs_error": None, "parallax_zero_point_uas": None}]}
+    table = {"kappa": [0.1, 1.0], "n_sources": 10**6, "rows": [
+        {"label": "jupiter", "E_percent": [98.0, 21.0], "E_percent_raw": [99.0, 22.5], "max_abs_error": 219.0,
+         "parallax_zero_point_uas": -1.3, "run_id": "truncations-jupiter"},
+        {"label": "moon", "E_percent": [0.5, None], "max_abs_error": None, "parallax_zero_point_uas": None}]}
     rows = compute.study_rows(table)
-    assert rows["truncation"] == ["jupiter", "moon"] and rows["E% κ=1"][0] == 21.0 and np.isnan(rows["E% κ=1"][1])
+    assert rows["truncation"] == ["jupiter", "moon"] and rows["E% κ=1"] == ["21.00 %", "n/a"]
+    assert rows["above_0"] == [1, 0] and rows["above_1"] == [1, -1]  # against 1 %; -1: no value, no colour
     assert rows["results"] == ["?tab=results&run=truncations-jupiter", ""]
+    kept = compute.study_rows(table, "kept", threshold_percent=30.0)
+    assert kept["E% κ=1"][0] == "22.50 %" and kept["above_0"][0] == 1 and kept["above_1"][0] == 0
+    csv = compute.study_csv(table).splitlines()
+    assert csv[0].startswith("truncation,E_percent_kappa_0.1,E_percent_kappa_1,E_percent_raw_kappa_0.1")
+    assert csv[1] == "jupiter,98.0,21.0,99.0,22.5,219.0,-1.3" and csv[2] == "moon,0.5,,,,,"
 
 
 def test_sources_in_pixels_and_nearest():

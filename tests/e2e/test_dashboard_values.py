@@ -437,17 +437,19 @@ def test_the_runs_table_follows_a_run_from_queued_to_done(screen, server):
     until(lambda: assert_e_table_is(screen, stats))
 
 
-def test_the_effects_table_is_the_study(screen, server):
+def test_the_effects_table_is_the_study_with_the_zero_point_removed_or_kept(screen, server):
     open_dashboard(screen, server.url, "?tab=effects", ready=".gaiarel-effects-table .slick-row")
     (study,) = [s for s in api(server, "/studies")["data"] if s["status"] == "done"]
     rows = {row["label"]: row for row in api(server, f"/studies/{study['id']}")["table"]["rows"]}
 
-    def check():
+    def check(key):
         rendered = table(screen, "truncation")
         assert len(rendered["rows"]) >= 10
         for cells in rendered["rows"]:
-            row = rows[cells[0]]
-            for cell, value in zip(cells[1:], row["E_percent"], strict=False):
-                assert_shows(cell, value, f"{cells[0]} E%")
+            for cell, value in zip(cells[1:], rows[cells[0]][key], strict=False):
+                assert_shows(cell, value, f"{cells[0]} {key}")
 
-    until(check)
+    until(lambda: check("E_percent"))
+    screen.locator(".gaiarel-effects-zero-point select").select_option("kept")
+    until(lambda: check("E_percent_raw"))
+    assert url_query(screen).get("effects_zero_point") == "kept"
