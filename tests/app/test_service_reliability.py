@@ -79,7 +79,7 @@ def heavy_load(url: str, clients: int, seconds: float, retry_s: float | None, an
         answers.put([answer for future in futures for answer in future.result()])
 
 
-@pytest.mark.parametrize("retry_s", [None])  # None: as the 429's Retry-After asks
+@pytest.mark.parametrize("retry_s", [None, 0.2])  # as the 429's Retry-After asks; an impatient client, 0.2 s
 def test_fifty_heavy_clients_leave_health_and_small_reads_answering(served, retry_s):
     server, _ = served
     context = multiprocessing.get_context("spawn")
