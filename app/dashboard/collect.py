@@ -12,7 +12,7 @@ import httpx
 IN_PROCESS_HOST = "gaiarel.internal"
 IN_PROCESS_URL = f"http://{IN_PROCESS_HOST}"
 RUNS_PAGE_LIMIT = 1000
-# The selection and the cross section are computed in the request: seconds to minutes.
+# The cross section is computed in the request: seconds.
 COMPUTE_TIMEOUT_S = 900.0
 
 
@@ -99,11 +99,19 @@ class ApiClient:
         """GET /api/runs/{id}/sources/{source_id}: its parameters, five errors and the run's period."""
         return await self._request("GET", f"/runs/{run_id}/sources/{source_id}")
 
-    async def selection(self, body: dict, token: str = "") -> dict:
-        """POST /api/selection: the ranking of the candidates, the selected set, the greedy steps and the
-        confirmation of the borderline candidates (computed in the request)."""
-        return await self._request("POST", "/selection", json=body, headers=self._auth(token),
-                                   timeout=COMPUTE_TIMEOUT_S)
+    async def submit_selection(self, body: dict, token: str = "") -> dict:
+        """POST /api/selections: the selection (the body of POST /api/selection) as a job of the queue,
+        {"id", "status": "queued"}; ApiError (422 naming the field) when invalid."""
+        return await self._request("POST", "/selections", json=body, headers=self._auth(token))
+
+    async def selection_job(self, job_id: str) -> dict:
+        """GET /api/selections/{id}: the job's status, stage, progress, elapsed time, ETA and error."""
+        return await self._request("GET", f"/selections/{job_id}")
+
+    async def selection_result(self, job_id: str) -> dict:
+        """GET /api/selections/{id}/result: the ranking of the candidates, the selected set, the greedy steps and
+        the confirmation of the borderline candidates of a done selection job."""
+        return await self._request("GET", f"/selections/{job_id}/result")
 
     async def cross_section(self, body: dict, token: str = "") -> dict:
         """POST /api/cross-section: a body's 2 m / d and cap radius over the mission, the sky and catalogue

@@ -945,6 +945,7 @@ class ComputeSection(Session, param.Parameterized):
         # never hidden: a table first laid out while hidden shows no rows (SlickGrid)
         self.answer = pn.Column(sizing_mode="stretch_width")
         self.panes = []
+        self.progress = ""  # what a queued computation reports while it runs
 
     def sync_url(self):
         """Every field as <prefix>_<field> in the URL, and <prefix>_shown."""
@@ -953,15 +954,19 @@ class ComputeSection(Session, param.Parameterized):
         sync_url(self, {"shown": f"{self.PREFIX}_shown"})
 
     async def submit(self, event=None):
-        """POST the form's body; draw the answer, or show why there is none."""
+        """Send the form's body; draw the answer, or show why there is none."""
         try:
             body = self.form.body()
         except ValueError as exc:
             return _show(self.alert, f"**Input not readable**: {exc}")
+        await self._compute(self._request(body))
+
+    async def _compute(self, answer):
+        """Await the coroutine `answer` (the document) with the plots greyed and the seconds counted."""
         token = await self._begin(self.panes)
         ticker = asyncio.ensure_future(self._count_seconds(token))
         try:
-            doc = await self._request(body)
+            doc = await answer
         except ApiError as exc:
             return await self._end(token, self.panes, _show, self.alert, f"**Not computed** ({exc.status}):\n\n{exc}")
         finally:
@@ -972,7 +977,8 @@ class ComputeSection(Session, param.Parameterized):
         started = time.monotonic()
         while not self._stale(token):
             await asyncio.sleep(1.0)
-            self.busy_note.object = f"⏳ *computing… {time.monotonic() - started:.0f} s*"
+            progress = f" ({self.progress})" if self.progress else ""
+            self.busy_note.object = f"⏳ *computing… {time.monotonic() - started:.0f} s{progress}*"
 
     def _set_busy(self, panes, busy: bool):
         super()._set_busy(panes, busy)
@@ -993,10 +999,15 @@ class ComputeSection(Session, param.Parameterized):
 
 
 class SelectionSection(ComputeSection):
-    """Which bodies a model must contain (POST /api/selection): the ranking table with the selected set marked,
-    the greedy steps against the limit 100 F and the global-solve confirmation of the borderline bodies."""
+    """Which bodies a model must contain, as a job of the queue (POST /api/selections, its progress polled, then
+    GET /api/selections/{id}/result): the ranking table with the selected set marked, the greedy steps against
+    the limit 100 F and the global-solve confirmation of the borderline bodies. The job's id is in the URL
+    (`select_job`): a shared URL shows that job's result without computing it again."""
+
+    job = param.String("", doc="the selection job shown (GET /api/selections/{id})")
 
     MODEL, PREFIX, TITLE, BUTTON = SelectionConfig, "select", "Selection", "Select bodies"
+    JOB_POLL_S = 0.5
     DEFAULTS = {"accuracy_uas": 1.0, "fraction": 0.01, "sources": 2000}
 
     def __init__(self, client: ApiClient, token_required: bool = False, **params):
@@ -1009,8 +1020,30 @@ class SelectionSection(ComputeSection):
         self.panes = [_bokeh(self.ranking_table, "select-ranking"), _bokeh(self.steps.figure, "select-steps"),
                       _bokeh(self.confirmation_table, "select-confirmation")]
 
+    def sync_url(self):
+        super().sync_url()
+        sync_url(self, {"job": f"{self.PREFIX}_job"})
+
     async def _request(self, body: dict) -> dict:
-        return await self.client.selection(body, token=self.token.value)
+        created = await self.client.submit_selection(body, token=self.token.value)
+        self.job = created["id"]
+        return await self._job_result(created["id"])
+
+    async def show_job(self):
+        """The result of the URL's job (waiting for it while it runs)."""
+        await self._compute(self._job_result(self.job))
+
+    async def _job_result(self, job_id: str) -> dict:
+        """Poll the job until it ends (its stage and progress shown); its document when done."""
+        try:
+            while (state := await self.client.selection_job(job_id))["status"] in ACTIVE:
+                self.progress = compute.progress_text(state)
+                await asyncio.sleep(self.JOB_POLL_S)
+        finally:
+            self.progress = ""
+        if state["status"] != "done":
+            raise ApiError(409, {"detail": f"selection {job_id} {state['status']}: {state.get('error') or ''}"})
+        return await self.client.selection_result(job_id)
 
     def _draw(self, doc: dict):
         self.summary.object = compute.selection_summary(doc)
@@ -1110,9 +1143,12 @@ def dashboard(client: ApiClient, token_required: bool = False) -> pn.viewable.Vi
         await encounter.refresh()
         await run_list.poll()
         await effects.load()
-        for section in (selection, cross_section):
-            if section.shown:
-                await section.submit()
+        if selection.job:  # a shared selection: its job's result
+            await selection.show_job()
+        elif selection.shown:
+            await selection.submit()
+        if cross_section.shown:
+            await cross_section.submit()
         pn.state.add_periodic_callback(run_list.schedule_poll, period=RUNS_POLL_MS)
 
     pn.state.onload(start)

@@ -1,6 +1,7 @@
 """The 'Which bodies' tab without a browser: forms generated from the models, and the selection and the cross
-section drawn from real answers of POST /api/selection and /api/cross-section (an app in process, small
-configurations), compared with the core's own documents."""
+section drawn from real answers of the API (the selection as a job: POST /api/selections, its progress and its
+result; the cross section computed in the request; an app in process, small configurations), compared with the
+core's own documents."""
 
 import contextlib
 from typing import Literal
@@ -27,13 +28,13 @@ SMALL_CROSS_SECTION = {"body": "saturn", "level_uas": 100.0, "sources": 2000, "c
 
 @contextlib.contextmanager
 def _api(tmp, **settings):
-    """An ApiClient of a real app, started (its own data folder, no shipped runs, no job workers)."""
+    """An ApiClient of a real app, started (its own data folder, no shipped runs; one job worker process: the
+    selection is a job of the queue)."""
     from app.main import create_app
     from app.settings import Settings
 
     (tmp / "static").mkdir()
     app = create_app(Settings(data_dir=tmp / "data", static_runs_dir=tmp / "static", **settings))
-    app.state.run_service.manager.max_concurrent = 0
     with TestClient(app):
         yield ApiClient(app)
 
@@ -98,6 +99,15 @@ def test_a_user_body_is_read_as_on_the_command_line():
     section.form.widgets["bodies"].value = "name=vesta,mass=1"
     _run(section.submit())  # refused before any request (the client is None)
     assert section.alert.visible and "Input not readable" in section.alert.object and "mass=1" in section.alert.object
+
+
+def test_the_selection_is_a_job_whose_id_is_the_shared_state(api, selection):
+    section, _ = selection
+    assert section.job and section.shown and not section.progress  # the job's id goes to the URL (select_job)
+    shared = SelectionSection(api, job=section.job)  # a session opened with ?select_job=<id>
+    _run(shared.show_job())
+    assert shared.shown and shared.summary.object == section.summary.object  # its result, not a new computation
+    assert shared.ranking.data["body"] == section.ranking.data["body"]
 
 
 def test_the_ranking_marks_the_selected_set_of_the_api_answer(selection):
