@@ -227,12 +227,12 @@ def _run_track(args):
 
     query = _validated(TrackQuery, model_fields(args, TrackQuery))
     doc = track(query.ra, query.dec, query.parallax, query.pmra, query.pmdec, query.epoch, query.start, query.end,
-                step_days=query.step_days, bodies=tuple(query.bodies.split(",")))
+                step_days=query.step_days, bodies=tuple(query.bodies.split(",")), observer=query.observer)
     _print_warnings(doc)
     if args.json:
         return _print_json(doc)
     print(f"Track of the source at ra={query.ra} deg, dec={query.dec} deg with deflection by "
-          f"{query.bodies.replace(',', ', ')}")
+          f"{query.bodies.replace(',', ', ')}, seen by the {doc['observer']} observer")
     _print_track_table(doc, max(1, len(doc["t_jd"]) // 40))
     print(f"max deflection: {max(doc['deflection_mas']):.4f} mas")
 
@@ -244,13 +244,13 @@ def _run_encounter(args):
     fields = model_fields(args, EncounterQuery)
     query = _validated(EncounterQuery, {**fields, "body": fields.get("body", "jupiter").lower()})
     doc = encounter(query.body, query.tc, query.eps_ra, query.eps_dec, query.parallax, query.pmra, query.pmdec,
-                    query.epoch, query.start, query.end, step_days=query.step_days)
+                    query.epoch, query.start, query.end, step_days=query.step_days, observer=query.observer)
     _print_warnings(doc)
     if args.json:
         return _print_json(doc)
     s = doc["source"]
     print(f"Close encounter with {query.body} at J{query.tc}: source ra={s['ra_deg']:.8f} deg, "
-          f"dec={s['dec_deg']:.8f} deg")
+          f"dec={s['dec_deg']:.8f} deg ({doc['observer']} observer)")
     print(f"  psi(t_c)               {doc['psi_tc_arcsec']:10.3f} arcsec")
     print(f"  body radius at t_c     {doc['body_radius_tc_arcsec']:10.3f} arcsec")
     print(f"  deflection at t_c      {doc['deflection_tc_mas']:10.3f} mas")

@@ -7,6 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 from app.jobs.store import STATUSES
 from core.experiment.config import (CATALOG_NAMES, AnalyticConfig, Effect, ExtraDeflector, KeplerianBody, RunConfig,
                                     StudyConfig)
+from core.physics.observer import DEFAULT_OBSERVER, OBSERVERS
 from core.vocabulary import PARAMETERS
 
 RunStatus = Literal[STATUSES]
@@ -330,6 +331,10 @@ class SourceDetail(BaseModel):
 
 # --- GREM tools (track, encounter, limb) -----------------------------------------------------------------
 
+OBSERVER_HELP = ("the observer's orbit: 'lissajous-l2' (Gaia's Lissajous orbit about L2) or 'sun-earth-line' "
+                 "(the point L2 itself)")
+
+
 class TrackQuery(BaseModel):
     """One source and the period of its track (Julian epochs); bodies as 'sun,jupiter'."""
 
@@ -345,6 +350,7 @@ class TrackQuery(BaseModel):
     end: float = Field(ge=1900, le=2053, description="Julian epoch")
     step_days: float = Field(1.0, gt=0, le=3_650)
     bodies: str = Field("sun", pattern=r"^[a-z]+(,[a-z]+)*$", max_length=200)
+    observer: Literal[OBSERVERS] = Field(DEFAULT_OBSERVER, description=OBSERVER_HELP)
 
 
 class EncounterQuery(BaseModel):
@@ -363,6 +369,7 @@ class EncounterQuery(BaseModel):
     start: float = Field(ge=1900, le=2053)
     end: float = Field(ge=1900, le=2053)
     step_days: float | None = Field(None, gt=0, le=3_650, description="null = automatic")
+    observer: Literal[OBSERVERS] = Field(DEFAULT_OBSERVER, description=OBSERVER_HELP)
 
 
 class SkyTrack(BaseModel):
@@ -394,6 +401,7 @@ class Track(BaseModel):
     deflection_mas: list[float]
     per_body: dict[str, BodyTrack]
     gm_km3_s2: dict[str, float]
+    observer: Literal[OBSERVERS] = Field(description="the observer's orbit the track was computed for")
     warnings: list[str] = Field(default_factory=list, description="set-ups not to take at face value: the source "
                                 "occulted by a body at some sample, the solar elongation outside Gaia's 45-135 deg "
                                 "band (a track: at any sample; an encounter: at t_c), an encounter's source inside "

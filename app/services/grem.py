@@ -54,7 +54,7 @@ def track(query: TrackQuery) -> dict:
     try:
         return _plain(core_track(
             query.ra, query.dec, query.parallax, query.pmra, query.pmdec, query.epoch, query.start, query.end,
-            step_days=query.step_days, bodies=tuple(query.bodies.split(",")),
+            step_days=query.step_days, bodies=tuple(query.bodies.split(",")), observer=query.observer,
         ))
     except FieldError as exc:
         raise InvalidInput(str(exc), ("query", exc.field)) from None
@@ -75,7 +75,7 @@ def encounter(query: EncounterQuery) -> dict:
     try:
         return _plain(core_encounter(
             query.body, query.tc, query.eps_ra, query.eps_dec, query.parallax, query.pmra, query.pmdec,
-            query.epoch, query.start, query.end, step_days=query.step_days,
+            query.epoch, query.start, query.end, step_days=query.step_days, observer=query.observer,
         ))
     except FieldError as exc:
         raise InvalidInput(str(exc), ("query", exc.field)) from None
