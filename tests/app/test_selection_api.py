@@ -23,6 +23,10 @@ def test_selection_returns_the_core_document(idle_client):
     core = run_selection(SelectionConfig(**body))
     assert doc["selected"] == core["selected"] == ["jupiter"]
     assert [r["E_percent"] for r in doc["ranking"]] == [r["E_percent"] for r in core["ranking"]]
+    # every key of the core's document reaches the client (the response model drops none): intervals, support
+    assert doc.keys() == core.keys() and doc["support"] == core["support"]
+    assert doc["ranking"][0].keys() == core["ranking"][0].keys()
+    assert doc["E_percent_left_ci95"] == core["E_percent_left_ci95"]
 
 
 def test_selection_over_the_api_limit_names_the_field(idle_client):

@@ -40,12 +40,17 @@ class CrossSectionRequest(CrossSectionConfig):
     user_body: KeplerianBody | None = Field(None, description="a body given by GM and elements instead")
 
 
+Interval = Annotated[list[float], Field(min_length=2, max_length=2, description="Wilson 95 % interval, percent")]
+
+
 class RankedBody(BaseModel):
     name: str
     gm_km3_s2: float
     E_percent: float
+    E_percent_ci95: Interval
     max_abs_error_uas: float
-    borderline: bool
+    max_abs_error_source_id: int | None
+    borderline: bool = Field(description="100 F lies inside the interval (or E% within borderline_factor of it)")
 
 
 class SelectionStep(BaseModel):
@@ -54,11 +59,27 @@ class SelectionStep(BaseModel):
 
 
 class Confirmation(BaseModel):
+    """One global solve of a whole left-out set and what it did to the selection."""
+
     name: str
+    left_out: list[str]
     n_sources: int
     analytic_E_percent: float
     solve_E_percent: float
+    solve_E_percent_ci95: Interval
     agree: bool
+    action: str
+
+
+class Support(BaseModel):
+    """How strongly the analytic answer holds: its sources and E%(rest) with its interval against 100 F."""
+
+    n_sources: int
+    E_percent_left: float
+    E_percent_left_ci95: Interval
+    limit_percent: float
+    confident: bool
+    statement: str
 
 
 class Selection(BaseModel):
@@ -72,14 +93,18 @@ class Selection(BaseModel):
     n_sources: int
     n_observations: int
     parallax_zero_point_removed: bool
+    zero_point: Literal["removed", "kept"]
     ranking: list[RankedBody]
     selected: list[str]
     left_out: list[str]
     steps: list[SelectionStep]
     E_percent_left: float
+    E_percent_left_ci95: Interval
     minimal_proven: bool
     confirmation: list[Confirmation]
     confirmation_note: str | None
+    changed_by_confirmation: bool
+    support: Support
     timings_s: dict[str, float]
 
 
