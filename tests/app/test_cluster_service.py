@@ -8,7 +8,7 @@ from astropy.table import Table
 from tests.app.conftest import wait_for
 
 RUN = {"sources": 600, "catalog": "uniform", "missing": ["jupiter"], "start": "2014-01-01T00:00",
-       "end": "2015-01-01T00:00", "seed": 4}
+       "end": "2015-01-01T00:00", "seed": 4, "global_parameters": []}  # a Dask cluster fits none (docs/cluster.md)
 COLUMNS = ("d_ra_cosdec_uas", "d_dec_uas", "d_parallax_uas", "d_pmra_uas_yr", "d_pmdec_uas_yr")
 
 
@@ -40,8 +40,8 @@ def test_a_run_on_the_configured_cluster_equals_the_in_process_run(make_client, 
     on_cluster = make_client(dask_scheduler=scheduler.scheduler_address)
     here = make_client()
     ids = [c.post("/api/runs", json=RUN).json()["id"] for c in (on_cluster, here)]
-    for c, run_id in zip((on_cluster, here), ids):
-        state = wait_for(lambda: _finished(c, run_id), timeout_s=600, message=f"run {run_id}")
+    for c, run_id in zip((on_cluster, here), ids, strict=True):
+        state = wait_for(lambda c=c, run_id=run_id: _finished(c, run_id), timeout_s=600, message=f"run {run_id}")
         assert state["status"] == "done", state["error"]
     with Client(scheduler.scheduler_address) as client:
         assert client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.task_prefixes)) > 0

@@ -40,7 +40,7 @@ def test_ten_simultaneous_submissions(start_server):
         for remaining in range(CLIENTS, 0, -1):
             expected = min(MAX_JOBS, remaining)
 
-            def filled():
+            def filled(expected=expected):
                 status = statuses()
                 running = [run_id for run_id, s in status.items() if s == "running"]
                 # the store's slots and the worker processes behind them
