@@ -117,7 +117,7 @@ def test_limb_table_is_readable(gaiarel):
 def test_track_json_has_the_documented_keys(gaiarel):
     result = gaiarel("track", "--ra", "19.834", "--dec", "34.678", "--parallax", "100", "--pmra", "68",
                      "--pmdec", "-57", "--epoch", "J2018.0", "--start", "2018.0", "--end", "2018.5", "--step-days", "5",
-                 "--bodies", "sun,jupiter", "--json")
+                     "--bodies", "sun,jupiter", "--json")
     assert result.returncode == 0, result.stderr
     doc = json.loads(result.stdout)
     assert set(doc) >= {"t_jd", "observer_km", "observer_kms", "k", "n", "deflection_mas", "per_body", "gm_km3_s2"}
