@@ -17,6 +17,7 @@ import time
 import numpy as np
 import panel as pn
 import param
+from bokeh.models import NumberFormatter
 from panel.io.state import set_curdoc
 
 from app.dashboard import compute, plots
@@ -578,7 +579,9 @@ class ResultsPage(Session, param.Parameterized):
         self.comparison_text = pn.pane.Markdown("Select a run.", css_classes=_css("comparison-text"))
         self.comparison_table, self.comparison_source = plots.data_table(
             {"statistic": [], "solver": [], "analytic": [], "analytic / solver": []}, height=300, width=560,
-            widths={"statistic": 220})
+            widths={"statistic": 220}, formatters={"solver": NumberFormatter(format="0.0000"),
+                                                  "analytic": NumberFormatter(format="0.0000"),
+                                                  "analytic / solver": NumberFormatter(format="0.000")})
         self.map_panes = [self.map_pane]
         run_list.param.watch(self._runs_changed, "runs")
 
@@ -884,8 +887,8 @@ class EffectsPage(Session, param.Parameterized):
             flags = [f"above_{i}" for i in range(len(table["kappa"]))]
             e_columns = [f"E% κ={kappa:g}" for kappa in table["kappa"]]
             data_table, _ = plots.data_table(
-                columns, links=("results",), height=min(520, 30 + 26 * len(table["rows"])), width=990,
-                widths={"truncation": 150, "results": 45, compute.MAX_ERROR: 130, compute.ZERO_POINT: 140,
+                columns, links=("results",), height=min(520, 30 + 26 * len(table["rows"])), width=1030,
+                widths={"truncation": 150, "results": 45, compute.MAX_ERROR: 160, compute.ZERO_POINT: 160,
                         **{name: 85 for name in e_columns}},
                 formatters={name: plots.threshold_formatter(flag) for name, flag in zip(e_columns, flags, strict=True)},
                 hidden=flags)
@@ -910,7 +913,7 @@ fraction F of the sources have an error ≥ E in one of the five parameters, fro
 cause together (analytic model, parallax zero-point removed). The **ranking** gives each body's E%(E) alone;
 the **greedy steps** put into the model, one at a time, the body whose inclusion lowers E%(E) of the rest most,
 until it is within 100·F. Borderline bodies can be refitted with the global solve (**confirm sources** > 0).
-The selection is computed while you wait: seconds for a few thousand sources, minutes for 20,000."""
+The selection runs as a job of the queue, with its progress shown; its URL (`select_job`) shows its result again."""
 
 CROSS_SECTION_TEXT = """### Cross section of one body
 
