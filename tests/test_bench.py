@@ -23,6 +23,7 @@ FAST = {
     "noise_floor.py": (["--sources", "300", "--bodies", "100"], rf"ceres: largest error {NUMBER} uas"),
     "selection_table.py": (["--sources", "300", "--scenarios", "nominal"], r"\| jupiter \| [\d.]+ \|"),
     "solve.py": (["--sources", "300"], rf"\s+300\s+\d+\s+{NUMBER}.*True\n"),
+    "study_memory.py": (["600", "1"], rf'"peak_gb": {NUMBER}'),
     "transits.py": (["--sources", "300", "--years", "0.2"], r"transits per s\s+[\d,]+"),
     "truncations.py": (["--sources", "300", "--effects", "jupiter"], rf"jupiter\s+{NUMBER}\s+{NUMBER}"),
 }
