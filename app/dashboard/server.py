@@ -28,6 +28,18 @@ def serialise_websocket_messages() -> None:
     WSHandler.send_message = send_message
 
 
+def resolve_panel_stylesheets_locally() -> None:
+    """Never point the browser at Panel's CDN. When Panel renders or updates a component's stylesheets
+    (loading.css, markdown.css) for a document that has no `dist_url` template variable yet, it falls back to
+    its CDN (panel.reactive.Reactive._get_properties / _update_model use the module's CDN_DIST), which an offline
+    browser cannot load; the browser tests saw it intermittently on tabs first drawn from a server-side change.
+    The dashboard is always served with its assets at /static/extensions/panel/, so that is the fallback."""
+    import panel.reactive as reactive
+    from panel.io.resources import LOCAL_DIST
+
+    reactive.CDN_DIST = f"/{LOCAL_DIST}"
+
+
 def mount_dashboard(app: FastAPI) -> None:
     """Serve `pages.dashboard` at / (websocket /ws, assets under /static); none of it in the OpenAPI schema."""
     from fastapi.responses import FileResponse
@@ -38,6 +50,7 @@ def mount_dashboard(app: FastAPI) -> None:
     from app.dashboard.pages import dashboard
 
     serialise_websocket_messages()
+    resolve_panel_stylesheets_locally()
     client = ApiClient(app)
     token_required = app.state.settings.api_token is not None
     before = set(map(id, app.router.routes))

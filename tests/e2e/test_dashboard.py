@@ -183,14 +183,16 @@ def test_a_pixel_click_lists_the_sources_in_that_pixel(page, server):
     point = page.evaluate(f"({MAP_POINT_JS})([{JUPITER_RUN + ':'!r}, {float(x)}, {float(y)}])")
     page.mouse.click(*point)
     page.locator(".gaiarel-selection", has_text=f"in pixel {pixel} (nside {nside})").wait_for(timeout=REDRAW_TIMEOUT_MS)
+    page.locator(".gaiarel-sources-table .slick-row").first.wait_for(timeout=REDRAW_TIMEOUT_MS)  # the list follows
     listed = page.evaluate(SOURCE_LIST_JS)
     assert table["source_id"][0] in listed["source_id"]
     pixels = hp.ang2pix(nside, 0.5 * np.pi - np.radians(listed["dec_deg"]), np.radians(listed["ra_deg"]))
     assert set(pixels.tolist()) == {pixel}
-    page.screenshot(path=SCREENSHOTS / "dashboard-results-pixel.png", full_page=True)
-    page.locator(".gaiarel-sources-table .slick-row").first.click()  # opens the source's Track
+    page.locator(".gaiarel-sources-table .slick-row .slick-cell").first.click()  # opens the source's Track
     ra_text = f"α = {str(listed['ra_deg'][0])[:7]}"
     page.locator(".gaiarel-track-summary", has_text=ra_text).wait_for(timeout=REDRAW_TIMEOUT_MS)
+    # after the click: a full-page screenshot resizes the page, and SlickGrid drops its rows until it redraws
+    page.screenshot(path=SCREENSHOTS / "dashboard-results-pixel.png", full_page=True)
 
 
 def test_a_shared_url_restores_the_page_state(page, server, browser):
