@@ -1,6 +1,7 @@
 """The dashboard's websocket: each Bokeh message goes out whole, even when two are sent at once."""
 
 import asyncio
+from concurrent.futures import ThreadPoolExecutor
 
 from bokeh_fastapi.handler import WSHandler
 
@@ -40,7 +41,8 @@ def test_concurrent_messages_are_not_interleaved():
     async def both():
         await asyncio.gather(handler.send_message(_Message("a")), handler.send_message(_Message("b")))
 
-    asyncio.run(both())
+    with ThreadPoolExecutor(1) as pool:  # a loop of its own, even where the process runs one (Playwright's)
+        pool.submit(asyncio.run, both()).result()
     frames = handler._socket.frames
     assert frames in (["a-header", "a-meta", "a-content", "b-header", "b-meta", "b-content"],
                       ["b-header", "b-meta", "b-content", "a-header", "a-meta", "a-content"])
