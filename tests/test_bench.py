@@ -4,8 +4,10 @@ that each script prints its table with numbers in it. The scripts that need a Da
 the slow tier."""
 
 import importlib.util
+import os
 import re
 import runpy
+import subprocess
 import sys
 from pathlib import Path
 
@@ -61,5 +63,12 @@ def test_script_runs_at_its_smallest_size(script, monkeypatch, capsys):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("script", sorted(SLOW))
-def test_cluster_and_browser_scripts_run_at_their_smallest_size(script, monkeypatch, capsys):
-    _run(script, *SLOW[script], monkeypatch, capsys)
+def test_cluster_and_browser_scripts_run_at_their_smallest_size(script):
+    """In a process of their own: Playwright's sync API refuses to start where one already runs (the browser
+    tests' session), and a cluster wants its own process anyway."""
+    args, pattern = SLOW[script]
+    env = {**os.environ, "PYTHONPATH": str(BENCH.parent)}
+    out = subprocess.run([sys.executable, str(BENCH / script), *args], capture_output=True, text=True, env=env,
+                         cwd=BENCH.parent, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert re.search(pattern, out.stdout), out.stdout

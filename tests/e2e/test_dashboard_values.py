@@ -41,7 +41,8 @@ SATURN_RUN, VENUS_RUN = "truncations-saturn", "truncations-venus"
 # Runs switched between on Results: two solver truncations, the analytic run, and back to a solver run.
 RESULTS_RUNS = (JUPITER_RUN, SATURN_RUN, ANALYTIC_RUN, VENUS_RUN)
 DRAWN_TOLERANCE_MAS = 1e-7  # the solver floor, 1e-4 µas
-NUMBER = re.compile(r"[-−]?\d+(?:,\d{3})*(?:\.\d+)?(?:[eE][-+]?\d+)?")
+# a number as written for a person: not part of a word (a run id's hex digits such as '2d5e7054408c' are none)
+NUMBER = re.compile(r"(?<![\w.])[-−]?\d+(?:,\d{3})*(?:\.\d+)?(?:[eE][-+]?\d+)?(?!\w|\.\d)")
 # The sky map's cells sampled (every STEP-th of the 640 x 320): their pixel, value and colour value.
 MAP_CELLS_JS = """(prefix) => {
   const visit = (view) => {
